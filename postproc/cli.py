@@ -1,0 +1,49 @@
+"""The ``hexapod`` console command: one parser, subcommands contributed by each package.
+
+Packages register subcommands through the ``hexapod.commands`` entry-point group
+(see pyproject.toml), each value a ``register(subparsers)`` callable that adds
+its parser and sets ``func``. This module never imports ``service`` or
+``hil_sim``; it only finds what is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from importlib.metadata import entry_points
+
+from . import __version__
+from .errors import InputError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser with every installed package's subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="hexapod",
+        description="G-code to hexapod machining bed post-processor.",
+    )
+    parser.add_argument("--version", action="version", version=f"hexapod-post {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for ep in sorted(entry_points(group="hexapod.commands"), key=lambda e: e.name):
+        ep.load()(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one subcommand; bad input exits 2 with ``FILE:LINE:COL: error: MESSAGE``."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        sys.stderr.close()  # the reader went away (e.g. `| head`): not an error of ours
+        return 0
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,351 @@
+"""The machine model: a hexapod bed described in a TOML file and validated on load.
+
+A machine file states the joint layout, the actuator limits, the joint cone
+limits, the home pose, the fixed tool tip and the controller cycle. Units are
+in every key's name (``_mm``, ``_deg``, ``_mm_s``, ``_mm_s2``, ``_ms``).
+``load(name_or_path)`` returns a resolved :class:`Machine` (numpy arrays, radians
+nowhere); presets ship inside the package under ``postproc/presets``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import InputError
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Point = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class JointRing(_Strict):
+    """Six joints: explicit points, or a ring (radius, six angles, height).
+
+    ``joint_axis`` is the axis each joint's cone is measured from: ``normal``
+    (the plate's own +z) or ``home`` (the leg direction at the home pose, as when
+    the joints are mounted inclined along the legs).
+    """
+
+    joints_mm: list[Point] | None = None
+    radius_mm: Positive | None = None
+    angles_deg: list[Finite] | None = None
+    z_mm: Finite = 0.0
+    max_joint_angle_deg: Annotated[float, Field(gt=0, le=90, allow_inf_nan=False)]
+    joint_axis: Literal["normal", "home"] = "normal"
+
+    @field_validator("joints_mm")
+    @classmethod
+    def _six_points(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is not None and len(v) != 6:
+            raise ValueError(f"needs exactly 6 points, got {len(v)}")
+        return v
+
+    @field_validator("angles_deg")
+    @classmethod
+    def _six_angles(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and len(v) != 6:
+            raise ValueError(f"needs exactly 6 angles, got {len(v)}")
+        return v
+
+    @model_validator(mode="after")
+    def _one_form(self) -> JointRing:
+        ring = self.radius_mm is not None or self.angles_deg is not None
+        if self.joints_mm is not None and ring:
+            raise ValueError("give either joints_mm or radius_mm + angles_deg, not both")
+        if self.joints_mm is None and (self.radius_mm is None or self.angles_deg is None):
+            raise ValueError("give joints_mm (six [x, y, z] points) or radius_mm and angles_deg")
+        return self
+
+    def points(self) -> NDArray[np.float64]:
+        """The six joint centres (6, 3) in mm, in this ring's own frame."""
+        if self.joints_mm is not None:
+            return np.array(self.joints_mm, dtype=np.float64)
+        a = np.radians(np.array(self.angles_deg, dtype=np.float64))
+        r = float(self.radius_mm)  # type: ignore[arg-type]
+        return np.column_stack([r * np.cos(a), r * np.sin(a), np.full(6, self.z_mm)])
+
+
+class Legs(_Strict):
+    """Actuator limits; a leg's length runs from retracted_mm to retracted_mm + stroke_mm."""
+
+    retracted_mm: Positive
+    stroke_mm: Positive
+    max_speed_mm_s: Positive
+    max_accel_mm_s2: Positive
+    diameter_mm: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class Home(_Strict):
+    """The home pose: x, y, z in mm, roll, pitch, yaw in deg."""
+
+    pose: Annotated[list[Finite], Field(min_length=6, max_length=6)]
+
+
+class Tool(_Strict):
+    """The fixed tool tip, in the base frame (mm)."""
+
+    tip_mm: Point
+
+
+class Control(_Strict):
+    """Controller cycle and the near-singularity threshold."""
+
+    cycle_ms: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)] = 4.0
+    max_condition: Annotated[float, Field(gt=1, allow_inf_nan=False)] = 100.0
+
+
+class MachineSpec(_Strict):
+    """The schema of a machine file, key for key."""
+
+    name: Annotated[str, Field(min_length=1, max_length=200)]
+    description: str = ""
+    base: JointRing
+    plate: JointRing
+    legs: Legs
+    home: Home
+    tool: Tool
+    control: Control = Control()
+
+
+@dataclass(frozen=True, eq=False)
+class Machine:
+    """A resolved machine: arrays ready for the kinematics, mm and deg throughout.
+
+    ``base_joints`` (6, 3) are in the base frame, ``plate_joints`` (6, 3) in the
+    top-plate frame; leg i joins ``base_joints[i]`` to ``plate_joints[i]``.
+    ``base_axes`` / ``plate_axes`` (6, 3) are the unit cone axes of the joints,
+    each in its own frame.
+    """
+
+    spec: MachineSpec
+    base_joints: NDArray[np.float64]
+    plate_joints: NDArray[np.float64]
+    base_axes: NDArray[np.float64]
+    plate_axes: NDArray[np.float64]
+    home: NDArray[np.float64]
+    tool_tip: NDArray[np.float64]
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def retracted(self) -> float:
+        return self.spec.legs.retracted_mm
+
+    @property
+    def stroke(self) -> float:
+        return self.spec.legs.stroke_mm
+
+    @property
+    def min_length(self) -> float:
+        return self.spec.legs.retracted_mm
+
+    @property
+    def max_length(self) -> float:
+        return self.spec.legs.retracted_mm + self.spec.legs.stroke_mm
+
+    @property
+    def cycle_s(self) -> float:
+        return self.spec.control.cycle_ms / 1000.0
+
+    @property
+    def characteristic_length(self) -> float:
+        """Mean plate-joint radius (mm): scales rotations to lengths in the condition number."""
+        return float(np.mean(np.linalg.norm(self.plate_joints[:, :2], axis=1)))
+
+    def to_toml(self) -> str:
+        """The machine as a TOML file with every default filled in and joints explicit."""
+        data = self.spec.model_dump(exclude_none=True)
+        for ring, pts in (("base", self.base_joints), ("plate", self.plate_joints)):
+            for key in ("radius_mm", "angles_deg", "z_mm"):
+                data[ring].pop(key, None)
+            data[ring]["joints_mm"] = [[float(v) for v in p] for p in pts]
+        if not data["description"]:
+            data.pop("description")
+        return _dump_toml(data)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v))
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)  # a JSON string is a TOML basic string
+    if v and isinstance(v[0], list):
+        return "[\n" + "".join(f"    {_toml_value(x)},\n" for x in v) + "]"
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def _dump_toml(data: dict[str, Any]) -> str:
+    """TOML text of a two-level machine dict (top-level keys, then one table per section)."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for section, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{section}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _resolve(spec: MachineSpec, source: str) -> Machine:
+    from .rotation import matrix_from_rpy
+
+    base = spec.base.points()
+    plate = spec.plate.points()
+    home = np.array(spec.home.pose, dtype=np.float64)
+    R_home = matrix_from_rpy(home[3:])
+    legs_home = home[:3] + plate @ R_home.T - base
+    if np.any(np.linalg.norm(legs_home, axis=1) < 1e-6):
+        raise InputError("a leg has zero length at the home pose", source, field="home.pose")
+    z = np.tile([0.0, 0.0, 1.0], (6, 1))
+    base_axes = _unit(legs_home) if spec.base.joint_axis == "home" else z
+    plate_axes = _unit(legs_home @ R_home) if spec.plate.joint_axis == "home" else z
+    return Machine(
+        spec=spec,
+        base_joints=base,
+        plate_joints=plate,
+        base_axes=base_axes,
+        plate_axes=plate_axes,
+        home=home,
+        tool_tip=np.array(spec.tool.tip_mm, dtype=np.float64),
+    )
+
+
+def _field_path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def from_dict(data: dict[str, Any], source: str = "<machine>") -> Machine:
+    """Validate a parsed machine file and resolve it; InputError names field and rule."""
+    try:
+        spec = MachineSpec.model_validate(data)
+    except ValidationError as exc:
+        # An unknown key is usually a misspelt one, which also explains a "missing" key: first.
+        errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
+        texts = [
+            (_field_path(e["loc"]), "unknown key (check its spelling and units suffix)")
+            if e["type"] == "extra_forbidden"
+            else (_field_path(e["loc"]), e["msg"])
+            for e in errors
+        ]
+        field, msg = texts[0]
+        if len(texts) > 1:
+            msg += "; also " + "; ".join(f"{f}: {m}" for f, m in texts[1:])
+        raise InputError(msg, source, field=field) from None
+    return _resolve(spec, source)
+
+
+def from_toml(text: str, source: str = "<machine>") -> Machine:
+    """Parse and validate machine-file text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        line, col = _toml_position(str(exc))
+        raise InputError(f"invalid TOML: {exc}", source, line=line, column=col) from None
+    return from_dict(data, source)
+
+
+def _toml_position(msg: str) -> tuple[int | None, int | None]:
+    import re
+
+    m = re.search(r"line (\d+), column (\d+)", msg)
+    return (int(m.group(1)), int(m.group(2))) if m else (None, None)
+
+
+def presets() -> list[str]:
+    """Names of the machine files shipped in the package."""
+    folder = resources.files("postproc") / "presets"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load(name_or_path: str | Path) -> Machine:
+    """A machine by preset name (``paper``) or by path to a TOML machine file."""
+    name = str(name_or_path)
+    path = Path(name)
+    if name in presets() and not path.exists():
+        ref = resources.files("postproc") / "presets" / f"{name}.toml"
+        return from_toml(ref.read_text(encoding="utf-8"), f"preset:{name}")
+    if not path.is_file():
+        known = ", ".join(presets())
+        raise InputError(f"no such machine file or preset (presets: {known})", name)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read machine file: {exc}", name) from None
+    return from_toml(text, name)
+
+
+def home_report(machine: Machine) -> list[tuple[str, str]]:
+    """Problems (field, message) with the machine at its own home pose; empty when usable."""
+    from . import kinematics as kin
+
+    home = machine.home[None, :]
+    problems: list[tuple[str, str]] = []
+    for i in range(6):
+        for j in range(i + 1, 6):
+            same_base = np.allclose(machine.base_joints[i], machine.base_joints[j], atol=1e-9)
+            same_plate = np.allclose(machine.plate_joints[i], machine.plate_joints[j], atol=1e-9)
+            if same_base and same_plate:
+                problems.append(
+                    (
+                        "plate.joints",
+                        f"legs {i + 1} and {j + 1} join the same two points (singular)",
+                    )
+                )
+    lengths = kin.inverse(machine, home)[0]
+    for i, length in enumerate(lengths):
+        if not machine.min_length <= length <= machine.max_length:
+            problems.append(
+                (
+                    "home.pose",
+                    f"leg {i + 1} is {length:.3f} mm at home, outside the stroke "
+                    f"{machine.min_length:g}..{machine.max_length:g} mm",
+                )
+            )
+    base_a, plate_a = kin.joint_angles(machine, home)
+    for label, angles, limit in (
+        ("base", base_a[0], machine.spec.base.max_joint_angle_deg),
+        ("plate", plate_a[0], machine.spec.plate.max_joint_angle_deg),
+    ):
+        for i, a in enumerate(angles):
+            if a > limit:
+                problems.append(
+                    (
+                        "home.pose",
+                        f"{label} joint {i + 1} is at {a:.2f} deg at home, over {limit:g}",
+                    )
+                )
+    cond = float(kin.condition(machine, home)[0])
+    if not math.isfinite(cond) or cond > machine.spec.control.max_condition:
+        problems.append(
+            (
+                "control.max_condition",
+                f"condition number {cond:.4g} at home exceeds "
+                f"{machine.spec.control.max_condition:g} (near-singular layout)",
+            )
+        )
+    return problems

@@ -1,0 +1,224 @@
+"""Kinematics against independent computations: a per-pose reference, round trips, FD."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from postproc import kinematics as kin
+from postproc.rotation import matrix_from_rpy, rpy_from_matrix
+
+
+def _reference_rotation(roll, pitch, yaw):
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll) built from elementary matrices, per pose."""
+    r, p, y = map(math.radians, (roll, pitch, yaw))
+    Rx = [[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]]
+    Ry = [[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]]
+    Rz = [[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]]
+
+    def mul(A, B):
+        return [[sum(A[i][k] * B[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+    return mul(Rz, mul(Ry, Rx))
+
+
+def _reference_ik(m, pose):
+    """Paper eq 5 one pose at a time, in plain Python floats."""
+    x, y, z, roll, pitch, yaw = pose
+    R = _reference_rotation(roll, pitch, yaw)
+    out = []
+    for P, B in zip(m.plate_joints.tolist(), m.base_joints.tolist(), strict=True):
+        d = [(x, y, z)[j] + sum(R[j][k] * P[k] for k in range(3)) - B[j] for j in range(3)]
+        out.append(math.sqrt(sum(c * c for c in d)))
+    return out
+
+
+def _workspace(rng, n, span=1.0):
+    return np.column_stack(
+        [
+            rng.uniform(-40, 40, (n, 2)) * span,
+            430 + rng.uniform(-35, 45, n) * span,
+            rng.uniform(-10, 10, (n, 3)) * span,
+        ]
+    )
+
+
+def test_inverse_matches_per_pose_reference(paper):
+    rng = np.random.default_rng(7)
+    poses = _workspace(rng, 300, span=2.0)
+    ours = kin.inverse(paper, poses)
+    ref = np.array([_reference_ik(paper, p) for p in poses.tolist()])
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9)
+
+
+def test_inverse_across_chunk_boundaries(paper):
+    rng = np.random.default_rng(8)
+    poses = _workspace(rng, kin.CHUNK * 2 + 17)
+    whole = kin.inverse(paper, poses)
+    parts = np.concatenate(
+        [kin.inverse(paper, poses[i : i + 1000]) for i in range(0, len(poses), 1000)]
+    )
+    np.testing.assert_array_equal(whole, parts)
+    assert whole.shape == (len(poses), 6)
+
+
+def test_rotation_matrix_matches_reference_and_inverts():
+    rng = np.random.default_rng(9)
+    rpy = np.column_stack(
+        [rng.uniform(-180, 180, 200), rng.uniform(-89, 89, 200), rng.uniform(-180, 180, 200)]
+    )
+    R = matrix_from_rpy(rpy)
+    ref = np.array([_reference_rotation(*a) for a in rpy.tolist()])
+    np.testing.assert_allclose(R, ref, atol=1e-15)
+    np.testing.assert_allclose(rpy_from_matrix(R), rpy, atol=1e-9)
+
+
+def test_forward_inverts_inverse_over_workspace(paper):
+    rng = np.random.default_rng(10)
+    poses = _workspace(rng, 20000)
+    res = kin.forward(paper, kin.inverse(paper, poses))
+    assert res.converged.all()
+    np.testing.assert_allclose(res.poses, poses, rtol=0, atol=1e-9)
+    assert np.all(res.residual <= 1e-11)
+
+
+def test_forward_from_a_guess(paper):
+    rng = np.random.default_rng(11)
+    poses = _workspace(rng, 100)
+    guess = poses + rng.normal(0, 0.5, poses.shape)
+    res = kin.forward(paper, kin.inverse(paper, poses), guess=guess)
+    assert res.converged.all()
+    np.testing.assert_allclose(res.poses, poses, atol=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.floats(-50, 50), min_size=2, max_size=2),
+    st.floats(390, 490),
+    st.lists(st.floats(-12, 12), min_size=3, max_size=3),
+)
+def test_property_round_trip(paper, xy, z, rpy):
+    pose = np.array([*xy, z, *rpy])
+    res = kin.forward(paper, kin.inverse(paper, pose))
+    assert res.converged[0]
+    np.testing.assert_allclose(res.poses[0], pose, atol=1e-9)
+
+
+def test_forward_never_returns_unreachable_as_good(paper):
+    lengths = np.array(
+        [
+            [10.0] * 6,  # far too short to reach any pose
+            [432.46, 432.46, 432.46, 432.46, 432.46, 2000.0],  # one leg no pose satisfies
+            [np.nan] * 6,
+            [432.4632888396958] * 6,  # home, for contrast
+        ]
+    )
+    res = kin.forward(paper, lengths)
+    assert res.converged.tolist() == [False, False, False, True]
+    assert np.isnan(res.poses[:3]).all()
+    np.testing.assert_allclose(res.poses[3], paper.home, atol=1e-9)
+
+
+def test_jacobian_matches_finite_differences(paper):
+    rng = np.random.default_rng(12)
+    poses = _workspace(rng, 50)
+    J = kin.jacobian(paper, poses)
+    h = 1e-5
+    for k in range(6):
+        dp = np.zeros(6)
+        dp[k] = h
+        fd = (kin.inverse(paper, poses + dp) - kin.inverse(paper, poses - dp)) / (2 * h)
+        np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7)
+
+
+def test_twist_jacobian_matches_small_motion(paper):
+    rng = np.random.default_rng(13)
+    poses = _workspace(rng, 30)
+    J = kin.twist_jacobian(paper, poses)
+    R = matrix_from_rpy(poses[:, 3:])
+    h = 1e-6
+    for k in range(6):
+        twist = np.zeros(6)
+        twist[k] = 1.0
+        moved = []
+        for sign in (1, -1):
+            w = sign * h * twist[3:]
+            angle = np.linalg.norm(w)
+            K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+            dR = np.eye(3) + K + (K @ K) * (0.5 if angle == 0 else (1 - math.cos(angle)) / angle**2)
+            p = poses.copy()
+            p[:, :3] += sign * h * twist[:3]
+            p[:, 3:] = rpy_from_matrix(dR @ R)
+            moved.append(kin.inverse(paper, p))
+        fd = (moved[0] - moved[1]) / (2 * h)
+        np.testing.assert_allclose(J @ twist, fd, atol=2e-6)
+
+
+def test_condition_is_svd_ratio_and_blows_up_when_singular(paper, table2):
+    rng = np.random.default_rng(14)
+    poses = _workspace(rng, 20)
+    J = kin.twist_jacobian(paper, poses)
+    J[:, :, 3:] /= np.mean(np.hypot(paper.plate_joints[:, 0], paper.plate_joints[:, 1]))
+    sv = np.linalg.svd(J, compute_uv=False)
+    np.testing.assert_allclose(kin.condition(paper, poses), sv[:, 0] / sv[:, -1], rtol=1e-12)
+    assert kin.condition(table2, table2.home)[0] > 1e12
+
+
+def test_joint_angles_hand_derived_at_home(paper):
+    # At home every leg has a horizontal run |P1 - B1| and a rise of 430 mm.
+    a = math.radians(12.5)
+    run = math.hypot(101.6 - 139.7 * math.cos(a), 139.7 * math.sin(a))
+    expected = math.degrees(math.atan2(run, 430.0))
+    base, plate = kin.joint_angles(paper, paper.home)
+    np.testing.assert_allclose(base, expected, atol=1e-9)
+    np.testing.assert_allclose(plate, expected, atol=1e-9)
+    # With roll = pitch = 0 the plate axis stays vertical: both ends see the same angle.
+    base_y, plate_y = kin.joint_angles(paper, [10, -5, 440, 0, 0, 17])
+    np.testing.assert_allclose(base_y, plate_y, atol=1e-9)
+    # Rolling by 5° tilts the plate axis by 5°: on the sphere the two angles then differ by
+    # at most 5° (triangle inequality), and by something for legs off the roll axis.
+    base_r, plate_r = kin.joint_angles(paper, [0, 0, 430, 5, 0, 0])
+    assert np.all(np.abs(plate_r - base_r) <= 5 + 1e-9)
+    assert np.max(np.abs(plate_r - base_r)) > 1.0
+
+
+def _reference_segment_distance(p1, q1, p2, q2):
+    """Min of the four endpoint-to-segment distances and the interior critical point."""
+
+    def point_seg(p, a, b):
+        ab = b - a
+        t = np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0, 1)
+        return np.linalg.norm(p - (a + t * ab))
+
+    cands = [
+        point_seg(p1, p2, q2),
+        point_seg(q1, p2, q2),
+        point_seg(p2, p1, q1),
+        point_seg(q2, p1, q1),
+    ]
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    A = np.array([[d1 @ d1, -d1 @ d2], [-d1 @ d2, d2 @ d2]])
+    if abs(np.linalg.det(A)) > 1e-12:
+        s, t = np.linalg.solve(A, [-d1 @ r, d2 @ r])
+        if 0 <= s <= 1 and 0 <= t <= 1:
+            cands.append(np.linalg.norm(p1 + s * d1 - p2 - t * d2))
+    return min(cands)
+
+
+def test_segment_distance_matches_reference():
+    rng = np.random.default_rng(15)
+    pts = rng.normal(0, 10, (500, 4, 3))
+    pts[:50, 3] = pts[:50, 2] + (pts[:50, 1] - pts[:50, 0])  # parallel pairs
+    ours = kin._segment_distance(pts[:, 0], pts[:, 1], pts[:, 2], pts[:, 3])
+    ref = [_reference_segment_distance(*p) for p in pts]
+    np.testing.assert_allclose(ours, ref, atol=1e-9)
+
+
+def test_leg_distances_hand_case(paper):
+    d = kin.leg_distances(paper, paper.home)[0]
+    assert d.shape == (len(kin.LEG_PAIRS),)
+    # Legs 1 and 2 come closest at their base joints, 2 R sin(17.5°) apart.
+    i = kin.LEG_PAIRS.index((0, 1))
+    assert d[i] == pytest.approx(2 * 139.7 * math.sin(math.radians(17.5)), abs=1e-6)
