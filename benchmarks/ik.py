@@ -72,12 +72,16 @@ t_mid, _ = best(einsum_ik_fast_rotation, m, poses)
 t_ik, lengths = best(kin.inverse, m, poses)
 t_fk, res = best(kin.forward, m, lengths)
 
-print(f"hexapod-post kinematics benchmark, {n:,} poses, BLAS threads {args.threads}, "
-      f"numpy {np.__version__}, python {sys.version.split()[0]}")
+print(
+    f"hexapod-post kinematics benchmark, {n:,} poses, BLAS threads {args.threads}, "
+    f"numpy {np.__version__}, python {sys.version.split()[0]}"
+)
 print(f"plain einsum IK : {n / t_plain / 1e6:8.2f} M poses/s")
 print(f"einsum IK, fast R: {n / t_mid / 1e6:7.2f} M poses/s")
 print(f"inverse (IK)    : {n / t_ik / 1e6:8.2f} M poses/s  ({t_plain / t_ik:.1f}x plain)")
-print(f"forward (FK)    : {n / t_fk / 1e6:8.2f} M poses/s  "
-      f"(converged {res.converged.mean():.4%}, mean Newton steps {res.iterations.mean():.2f})")
+print(
+    f"forward (FK)    : {n / t_fk / 1e6:8.2f} M poses/s  "
+    f"(converged {res.converged.mean():.4%}, mean Newton steps {res.iterations.mean():.2f})"
+)
 print(f"IK agreement    : max |inverse - plain| = {np.abs(lengths - l_plain).max():.3g} mm")
 print(f"FK round trip   : max |FK(IK(p)) - p|   = {np.nanmax(np.abs(res.poses - poses)):.3g}")
