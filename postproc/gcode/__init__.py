@@ -1,0 +1,66 @@
+"""G-code front end: RS-274/NGC as LinuxCNC reads it, to canonical moves.
+
+``parse_file(path, **options)`` and ``parse_text(text, **options)`` return
+iterators of :mod:`postproc.canon` moves, reading the program lazily (memory
+stays flat however long it is). Options are those of :class:`Interpreter`:
+``strict``, ``warn``, ``parameters``, ``block_delete``, ``position``. Every
+rejection is a :class:`GCodeError` with file, line and column.
+"""
+
+from __future__ import annotations
+
+import codecs
+from collections.abc import Iterator
+from os import PathLike
+from typing import Any
+
+from ..canon import Move
+from .errors import GCodeError, GCodeWarning
+from .interpreter import Interpreter
+
+__all__ = ["GCodeError", "GCodeWarning", "Interpreter", "parse_file", "parse_text", "read_var_file"]
+
+
+def parse_text(text: str, source: str = "<text>", **options: Any) -> Iterator[Move]:
+    """Canonical moves of a program given as a string."""
+    return Interpreter(source, **options).run(text.splitlines())
+
+
+def parse_file(path: str | PathLike[str], **options: Any) -> Iterator[Move]:
+    """Canonical moves of a program file, read line by line as they are consumed."""
+    source = str(path)
+    try:
+        handle = open(path, "rb")  # noqa: SIM115 - closed by _lines when exhausted or dropped
+    except OSError as exc:
+        raise GCodeError(f"cannot open program: {exc.strerror}", source) from None
+    return Interpreter(source, **options).run(_lines(handle, source))
+
+
+def _lines(handle: Any, source: str) -> Iterator[str]:
+    """Decode UTF-8 line by line; bad bytes become U+FFFD, which only comments may hold."""
+    decode = codecs.getincrementaldecoder("utf-8")("replace").decode
+    with handle:
+        for raw in handle:
+            if b"\0" in raw:
+                raise GCodeError("NUL byte in program (binary file?)", source)
+            yield decode(raw)
+
+
+def read_var_file(path: str | PathLike[str]) -> dict[int, float]:
+    """LinuxCNC numbered parameters from a ``.var`` file (``NUMBER VALUE`` per line)."""
+    params: dict[int, float] = {}
+    source = str(path)
+    try:
+        text = open(path, encoding="utf-8").read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GCodeError(f"cannot read parameter file: {exc}", source) from None
+    for line_no, line in enumerate(text.splitlines(), 1):
+        fields = line.split()
+        if not fields:
+            continue
+        try:
+            number, value = int(fields[0]), float(fields[1])
+        except (ValueError, IndexError):
+            raise GCodeError("expected 'NUMBER VALUE'", source, line_no, 1) from None
+        params[number] = value
+    return params
