@@ -9,10 +9,10 @@ rejection is a :class:`GCodeError` with file, line and column.
 
 from __future__ import annotations
 
-import codecs
 from collections.abc import Iterator
 from os import PathLike
-from typing import Any
+from pathlib import Path
+from typing import Any, TextIO
 
 from ..canon import Move
 from .errors import GCodeError, GCodeWarning
@@ -30,20 +30,19 @@ def parse_file(path: str | PathLike[str], **options: Any) -> Iterator[Move]:
     """Canonical moves of a program file, read line by line as they are consumed."""
     source = str(path)
     try:
-        handle = open(path, "rb")  # noqa: SIM115 - closed by _lines when exhausted or dropped
+        handle = open(path, encoding="utf-8", errors="replace", newline="")  # noqa: SIM115
     except OSError as exc:
         raise GCodeError(f"cannot open program: {exc.strerror}", source) from None
     return Interpreter(source, **options).run(_lines(handle, source))
 
 
-def _lines(handle: Any, source: str) -> Iterator[str]:
-    """Decode UTF-8 line by line; bad bytes become U+FFFD, which only comments may hold."""
-    decode = codecs.getincrementaldecoder("utf-8")("replace").decode
+def _lines(handle: TextIO, source: str) -> Iterator[str]:
+    """Lines of an open program, closed when done; bad UTF-8 becomes U+FFFD (comments only)."""
     with handle:
-        for raw in handle:
-            if b"\0" in raw:
-                raise GCodeError("NUL byte in program (binary file?)", source)
-            yield decode(raw)
+        for line_no, line in enumerate(handle, 1):
+            if "\0" in line:
+                raise GCodeError("NUL character in program (a binary file?)", source, line_no)
+            yield line
 
 
 def read_var_file(path: str | PathLike[str]) -> dict[int, float]:
@@ -51,7 +50,7 @@ def read_var_file(path: str | PathLike[str]) -> dict[int, float]:
     params: dict[int, float] = {}
     source = str(path)
     try:
-        text = open(path, encoding="utf-8").read()
+        text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise GCodeError(f"cannot read parameter file: {exc}", source) from None
     for line_no, line in enumerate(text.splitlines(), 1):

@@ -14,6 +14,7 @@ in mm (X, Y, Z) and deg (A, B, C).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterable, Iterator, Mapping
 
 from ..canon import (
@@ -41,7 +42,7 @@ from .codes import (
     g_name,
 )
 from .errors import GCodeError, GCodeWarning
-from .reader import Block, Reader, word_column
+from .reader import MAX_LINE, Block, Reader, word_column
 
 AXES = "XYZABC"
 _PLANE_AXES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
@@ -50,6 +51,15 @@ _PLANE_NAME = {170: "XY", 180: "ZX", 190: "YZ"}
 _OFFSET_LETTERS = "IJK"
 _STOP_EVENTS = {0: "program_stop", 1: "optional_stop", 60: "pallet_change"}
 _FAST_WORDS = frozenset("XYZABCF")
+_NUM = r"([-+]?(?:\d+\.?\d*|\.\d+))"
+_FAST_LINE = re.compile(
+    rf"(?:G0*([0-3])(?![0-9.]))?(?:X{_NUM})?(?:Y{_NUM})?(?:Z{_NUM})?(?:A{_NUM})?(?:B{_NUM})?"
+    rf"(?:C{_NUM})?(?:I{_NUM})?(?:J{_NUM})?(?:F{_NUM})?"
+)
+"""The common CAM line (G0-G3, axis words, I, J, F in this order) read in one step."""
+_PLAIN_LINE = re.compile(r"[^0-9A-Za-z.+\- \t\r\n]")
+_NOTHING = Move(0, (0.0,) * 6)
+"""Fast-lane answer for a line that is fine but makes no move (e.g. ``F300`` alone)."""
 
 
 class Interpreter:
@@ -134,15 +144,34 @@ class Interpreter:
     # -- running --------------------------------------------------------------
 
     def run(self, lines: Iterable[str]) -> Iterator[Move]:
-        """Canonical moves of the program text, lazily: one line read at a time."""
+        """Canonical moves of the program text, lazily: one line read at a time.
+
+        Plain motion lines take a fast lane (one regular expression, no block
+        object); anything else, and anything the fast lane is unsure of, goes
+        through the reader and the full block executor, which own every error.
+        """
         read = self.reader.read
         execute = self.execute
+        fast = self._fast_lane
+        fast_line = _FAST_LINE.fullmatch
+        plain = _PLAIN_LINE.search
         percent = None
         line_no = 0
         for line_no, text in enumerate(lines, 1):
+            if plain(text) is None and len(text) <= MAX_LINE:
+                code = text.upper()
+                if " " in code or "\t" in code:
+                    code = code.replace(" ", "").replace("\t", "")
+                m = fast_line(code.rstrip())
+                if m is not None and m.end() > 0:
+                    self._started = True
+                    move = fast(m, line_no)
+                    if move is not None:
+                        if move is not _NOTHING:
+                            yield move
+                        continue
             raw = text.rstrip("\r\n")
-            head = raw.lstrip()
-            if head.startswith("%"):
+            if raw.lstrip().startswith("%"):
                 if percent is None and not self._started:
                     percent = True
                     continue
@@ -166,6 +195,83 @@ class Interpreter:
             self.warn(
                 GCodeWarning("file ended with no program end (M2 or M30)", self.source, line_no)
             )
+
+    def _fast_lane(self, m: re.Match[str], line: int) -> Move | None:
+        """The move of a plain motion line, or None to send the line the full way.
+
+        Only the happy path is handled here, and no state changes before the
+        move is known to be good, so the full path can redo the line from scratch.
+        """
+        g, x, y, z, a, b, c, i, j, f = m.groups()
+        if self.inverse_time or (f is not None and f[0] == "-"):
+            return None
+        if x is None and y is None and z is None and a is None and b is None and c is None:
+            if i is not None or j is not None or g is not None:
+                return None
+            self.feed = float(f)  # type: ignore[arg-type]  # the line is F alone
+            return _NOTHING
+        motion = self.motion if g is None else int(g) * 10
+        if motion is None or motion > 30:
+            return None
+        feed = self.feed if f is None else float(f)
+        t = list(self.p)
+        if self.absolute:
+            if x is not None:
+                t[0] = float(x)
+            if y is not None:
+                t[1] = float(y)
+            if z is not None:
+                t[2] = float(z)
+            if a is not None:
+                t[3] = float(a)
+            if b is not None:
+                t[4] = float(b)
+            if c is not None:
+                t[5] = float(c)
+        else:
+            for k, v in ((0, x), (1, y), (2, z), (3, a), (4, b), (5, c)):
+                if v is not None:
+                    t[k] += float(v)
+        if motion < 20:
+            if i is not None or j is not None:
+                return None
+            if motion == 0:
+                move: Move = Rapid(line, self.machine(t), self.path)
+            elif feed <= 0:
+                return None
+            else:
+                move = Feed(line, self.machine(t), feed * self.scale, None, self.path)
+        else:
+            if self.plane != 170 or (i is None and j is None) or feed <= 0:
+                return None
+            p = self.p
+            ci = float(i) if i is not None else 0.0
+            cj = float(j) if j is not None else 0.0
+            center = (ci, cj) if self.arc_absolute else (p[0] + ci, p[1] + cj)
+            try:
+                arcs.center_from_offsets(
+                    (p[0], p[1]), (t[0], t[1]), center, self.scale != 1.0, "XY"
+                )
+            except arcs.ArcError:
+                return None
+            cm = self.machine([center[0], center[1], p[2], 0.0, 0.0, 0.0])
+            move = Arc(
+                line,
+                self.machine(t),
+                feed * self.scale,
+                None,
+                self.path,
+                (cm[0], cm[1], cm[2]),
+                "XY",
+                "cw" if motion == 20 else "ccw",
+                1,
+            )
+        self.feed = feed
+        self.p = t
+        self.motion = motion
+        if self.cycle:
+            self.cycle.clear()
+        return move
 
     def error(
         self, block: Block, message: str, letter: str | None = None, nth: int = 1

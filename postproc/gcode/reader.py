@@ -195,24 +195,20 @@ class Reader:
         return self.error(message, block.line, word_column(block.raw, letter, occurrence))
 
     def _explain(self, block: Block, code: str) -> None:
-        """Raise the error for the first malformed word in ``code``."""
+        """Raise the error for the first malformed or unsupported word in ``code``."""
         cols = _code_columns(block.raw)
         i = 0
         while i < len(code):
+            col = cols[i] if i < len(cols) else None
+            ch = code[i]
+            if ch == "O":
+                raise self.error("O-words (subroutines, loops) are not supported", block.line, col)
+            if ch in _AXES_UNSUPPORTED:
+                raise self.error(f"axis {ch} is not supported (axes: X Y Z A B C)", block.line, col)
             m = _WORD.match(code, i)
             if m is None:
-                col = cols[i] if i < len(cols) else None
-                ch = code[i]
                 if ch.isalpha():
                     nxt = code[i + 1 : i + 2]
-                    if ch == "O":
-                        raise self.error(
-                            "O-words (subroutines, loops) are not supported", block.line, col
-                        )
-                    if ch in _AXES_UNSUPPORTED:
-                        raise self.error(
-                            f"axis {ch} is not supported (axes: X Y Z A B C)", block.line, col
-                        )
                     what = f"after {ch}" if nxt == "" or nxt.isalpha() else f"in {ch}{nxt}"
                     raise self.error(
                         f"No digits found where real number should be ({what})", block.line, col
@@ -220,11 +216,10 @@ class Reader:
                 raise self.error(f"Bad number format at {code[i : i + 8]!r}", block.line, col)
             i = m.end()
             # a number running straight into another '.' or sign is malformed (X1.2.3, X1-2)
-            if i < len(code) and code[i] in ".+-0123456789":
-                col = cols[i] if i < len(cols) else None
+            if i < len(code) and code[i] in ".+-":
                 raise self.error(
                     f"Bad number format (trailing characters) parsing {code[m.start(2) : i + 1]!r}",
                     block.line,
-                    col,
+                    cols[i] if i < len(cols) else None,
                 )
         raise self.error("Bad number format", block.line)
