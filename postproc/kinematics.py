@@ -78,6 +78,16 @@ def inverse(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
+def leg_vectors(machine: Machine, features: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Leg vectors d_i = T + R·P_i − B_i as (3, 6, n) from features (12, n): R entries, T.
+
+    The structure-of-arrays core of :func:`inverse`, for callers that hold R and T
+    (the pose mapping of a fixed tool) and need more than the lengths.
+    """
+    M, b = _ik_tables(machine)
+    return (M @ features - b[:, None]).reshape(3, 6, -1)
+
+
 def extension(machine: Machine, lengths: ArrayLike) -> NDArray[np.float64]:
     """Extension (length minus retracted length) in mm."""
     return np.asarray(lengths, dtype=np.float64) - machine.retracted

@@ -108,6 +108,21 @@ class Control(_Strict):
     max_condition: Annotated[float, Field(gt=1, allow_inf_nan=False)] = 100.0
 
 
+class Motion(_Strict):
+    """Limits of the planned tool path itself (the legs are checked separately).
+
+    Linear rates in mm/min and mm/s²; rotary (A/B/C) rates in deg/min and deg/s².
+    ``junction_deviation_mm`` is the G64 tolerance when a program gives no P.
+    """
+
+    rapid_mm_min: Positive = 3000.0
+    max_feed_mm_min: Positive = 3000.0
+    max_accel_mm_s2: Positive = 500.0
+    rapid_deg_min: Positive = 1800.0
+    max_accel_deg_s2: Positive = 180.0
+    junction_deviation_mm: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.01
+
+
 class MachineSpec(_Strict):
     """The schema of a machine file, key for key."""
 
@@ -119,6 +134,7 @@ class MachineSpec(_Strict):
     home: Home
     tool: Tool
     control: Control = Control()
+    motion: Motion = Motion()
 
 
 @dataclass(frozen=True, eq=False)
