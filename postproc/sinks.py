@@ -25,9 +25,6 @@ from numpy.typing import NDArray
 from . import csvtable
 from .errors import InputError
 
-_NPY_HEADER = 128
-"""Fixed header size of a streamed .npy, rewritten in place with the final count."""
-
 
 class Sink:
     """Writes a stream of (t, line, values) blocks to one file."""
@@ -81,9 +78,15 @@ def _dtype(columns: Sequence[str]) -> np.dtype:
 
 
 def _npy_header(descr: object, shape: tuple[int, ...]) -> bytes:
-    """A version 1.0 .npy header padded to exactly _NPY_HEADER bytes (rewritable in place)."""
+    """A version 1.0 .npy header whose size does not depend on the row count.
+
+    It is sized for a 20-digit count and padded, so the placeholder written first
+    can be overwritten in place with the final shape.
+    """
     text = repr({"descr": descr, "fortran_order": False, "shape": shape})
-    body_len = _NPY_HEADER - 10
+    widest = repr({"descr": descr, "fortran_order": False, "shape": (10**20,) + shape[1:]})
+    total = -(-(len(widest) + 11) // 64) * 64
+    body_len = total - 10
     text = text + " " * (body_len - len(text) - 1) + "\n"
     return b"\x93NUMPY\x01\x00" + body_len.to_bytes(2, "little") + text.encode("latin1")
 

@@ -356,17 +356,24 @@ def _geometry(rows: _Rows, planner: Planner) -> dict[str, NDArray]:
     speed = np.array(rows.speed, dtype=np.float64)
     rapid = np.isnan(speed)
     inverse = speed < 0
+    acc = np.where(pure_rot, lim.accel_rot, np.minimum(lim.accel, rot_cap_a))
+    acc = np.where(is_arc, acc * math.sqrt(3) / 2, acc)
     with np.errstate(invalid="ignore", divide="ignore"):
         vmax = np.where(rapid, np.where(pure_rot, lim.rapid_rot, lim.rapid), speed)
-        vmax = np.where(inverse, length / -speed, vmax)
+        # G93: the cruise speed that covers L in the programmed time T from rest to rest,
+        # v = (aT − √(a²T² − 4aL)) / 2; the fastest triangle when T is too short for that.
+        T = -speed
+        disc = (acc * T) ** 2 - 4 * acc * length
+        v_time = np.where(
+            disc >= 0, (acc * T - np.sqrt(np.maximum(disc, 0))) / 2, np.sqrt(acc * length)
+        )
+        vmax = np.where(inverse, v_time, vmax)
     vmax = np.where(~rapid & ~pure_rot, np.minimum(vmax, lim.max_feed), vmax)
     vmax = np.minimum(vmax, rot_cap_v)
     if planner.feed_scale:
         lines = np.array(rows.line, dtype=np.int64)
         factor = np.array([planner.feed_scale.get(int(li), 1.0) for li in lines])
         vmax = vmax * factor
-    acc = np.where(pure_rot, lim.accel_rot, np.minimum(lim.accel, rot_cap_a))
-    acc = np.where(is_arc, acc * math.sqrt(3) / 2, acc)
     vmax = np.minimum(vmax, np.sqrt(0.5 * lim.accel * r_min))
     vmax[hold] = 0.0
     return {

@@ -1,0 +1,200 @@
+"""The post-processing pipeline and ``hexapod post``, end to end."""
+
+import json
+import math
+import subprocess
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from postproc import kinematics as kin
+from postproc import machine, posemap
+from postproc.cli import main
+from postproc.pipeline import Job, Options
+from postproc.rotation import matrix_from_rpy
+
+
+def run_job(m, text, **opts):
+    job = Job(text, m, Options(**opts), text=True)
+    frames = list(job.frames())
+    cat = {f: np.concatenate([getattr(fr, f) for fr in frames]) for f in frames[0]._fields}
+    return job, cat
+
+
+def custom_machine(**legs):
+    data = tomllib.loads((resources.files("postproc") / "presets" / "paper.toml").read_text())
+    data["legs"].update(legs)
+    return machine.from_dict(data, "custom")
+
+
+def test_pose_mapping_matches_hand_computation(paper):
+    _, f = run_job(paper, "G0 X10 Y20 Z30\nG4 P0.1\nG0 A90\nM2\n")
+    tip = np.array([0.0, 0.0, 480.0])
+    held = f["line"] == 2
+    np.testing.assert_allclose(f["pose"][held][0], [-10.0, -20.0, 450.0, 0, 0, 0], atol=1e-9)
+    # A = 90°: R = Rx(90°), R·p = (10, -30, 20), T = tip - R·p
+    np.testing.assert_allclose(f["pose"][-1], [-10.0, 30.0, 460.0, 90.0, 0.0, 0.0], atol=1e-9)
+    # and the legs are the IK of that pose
+    np.testing.assert_allclose(f["lengths"][-1], kin.inverse(paper, f["pose"][-1])[0], atol=1e-9)
+    # the workpiece point under the tool is the tool tip at every sample
+    R = matrix_from_rpy(f["pose"][:, 3:])
+    tool_point = f["pose"][:, :3] + np.einsum("nij,nj->ni", R, f["pos"][:, :3])
+    np.testing.assert_allclose(tool_point, np.broadcast_to(tip, tool_point.shape), atol=1e-9)
+
+
+def test_start_is_the_home_pose(paper):
+    np.testing.assert_allclose(posemap.home_position(paper), [0, 0, 50, 0, 0, 0])
+    _, f = run_job(paper, "G4 P0.01\nM2\n")
+    np.testing.assert_allclose(f["pose"][0], paper.home, atol=1e-12)
+
+
+def test_mid_arc_stroke_violation_is_flagged_on_the_arc_line(paper):
+    prog = "G18 G0 X-60 Y0 Z50\nG3 X60 Z50 I60 K0 F1200\nG0 X0 Z50\nM2\n"
+    ends = [[60, 0, 430, 0, 0, 0], [-60, 0, 430, 0, 0, 0]]
+    assert np.all(kin.inverse(paper, ends) > paper.min_length)  # both ends are in stroke
+    job, f = run_job(paper, prog)
+    r = job.report()
+    assert not r["fits"]
+    strokes = [v for v in r["violations"] if v["quantity"] == "length"]
+    assert strokes and {v["line"] for v in strokes} == {2}
+    for v in strokes:
+        assert v["limit"] == paper.min_length and v["worst"] < paper.min_length
+        assert 0 < v["t_start"] <= v["t_end"]
+        inside = (f["t"] >= v["t_start"]) & (f["t"] <= v["t_end"])
+        assert f["lengths"][inside, v["leg"] - 1].min() == pytest.approx(v["worst"])
+    # against the exact arc, densely: plate point p = (60 cos φ, 0, 50 + 60 sin φ), T = tip − p
+    phi = np.linspace(0, np.pi, 200_001)
+    dense = np.zeros((len(phi), 6))
+    dense[:, 0] = -60 * np.cos(phi)
+    dense[:, 2] = 480 - (50 + 60 * np.sin(phi))
+    exact_min = kin.inverse(paper, dense).min()
+    worst = min(v["worst"] for v in strokes)
+    assert exact_min - 1e-9 <= worst <= exact_min + 0.05
+
+
+def test_checker_extremes_match_brute_force(paper):
+    prog = "G0 X-30 Y-20 Z40\nG1 A8 B-6 X30 Y25 Z60 F2000\nG3 X-30 Y25 I-30 J0\nG1 C20 A0 B0\nM2\n"
+    job, f = run_job(paper, prog)
+    r = job.report()
+    cond = kin.condition(paper, f["pose"])
+    dist = kin.leg_distances(paper, f["pose"]).min(axis=1)
+    assert r["condition_max"] == pytest.approx(cond.max(), rel=1e-12)
+    assert r["clearance_min"] == pytest.approx(dist.min(), rel=1e-12)
+    base, plate = kin.joint_angles(paper, f["pose"])
+    assert [g["base_angle_max"] for g in r["legs"]] == pytest.approx(base.max(axis=0).tolist())
+    assert [g["plate_angle_max"] for g in r["legs"]] == pytest.approx(plate.max(axis=0).tolist())
+    speed = np.abs(np.diff(f["lengths"], axis=0)) / job.dt
+    assert [g["speed_max"] for g in r["legs"]] == pytest.approx(speed.max(axis=0).tolist())
+
+
+def test_condition_and_clearance_spans_are_exact(paper):
+    prog = "G0 X-30 Y-20 Z40\nG1 A8 B-6 X30 Y25 Z60 F2000\nG3 X-30 Y25 I-30 J0\nM2\n"
+    _, f = run_job(paper, prog)
+    cond = kin.condition(paper, f["pose"])
+    dist = kin.leg_distances(paper, f["pose"]).min(axis=1)
+    limit_c = float(np.quantile(cond, 0.7))
+    limit_d = float(np.quantile(dist, 0.3))
+    data = tomllib.loads(paper.to_toml())
+    data["control"]["max_condition"] = limit_c
+    data["legs"]["diameter_mm"] = limit_d
+    tight = machine.from_dict(data)
+    job, g = run_job(tight, prog)
+    spans = job.report()["violations"]
+    for q, values, over in (
+        ("condition", cond, cond > limit_c),
+        ("clearance", dist, dist < limit_d),
+    ):
+        mine = [s for s in spans if s["quantity"] == q]
+        flagged = np.zeros(len(values), dtype=bool)
+        for s in mine:
+            flagged |= (g["t"] >= s["t_start"]) & (g["t"] <= s["t_end"])
+            inside = values[(g["t"] >= s["t_start"]) & (g["t"] <= s["t_end"])]
+            assert s["worst"] == pytest.approx(inside.max() if q == "condition" else inside.min())
+        np.testing.assert_array_equal(flagged, over)
+
+
+def test_fit_feed_keeps_legs_under_their_speed_limit(tmp_path):
+    slow = custom_machine(max_speed_mm_s=20.0)
+    prog = "G0 X0 Y0 Z50\nG1 Z80 F2400\nG1 X10 F600\nG1 Z50 F2400\nM2\n"
+    job, f = run_job(slow, prog)
+    before = job.report()
+    assert any(v["quantity"] == "speed" for v in before["violations"])
+    job, f = run_job(slow, prog, fit_feed=True)
+    r = job.report()
+    speed = np.abs(np.diff(f["lengths"], axis=0)) / job.dt
+    assert speed.max() <= 20.0
+    assert r["fits"] and not r["violations"]
+    slowed = {s["line"]: s["percent_of_programmed"] for s in r["fit_feed"]["slowed"]}
+    assert set(slowed) >= {2, 4} and 3 not in slowed
+    assert all(0 < p < 100 for p in slowed.values())
+    # "just enough": within a few percent of the limit
+    assert speed.max() > 0.9 * 20.0
+
+
+def test_cli_outputs_round_trip_and_exit_codes(tmp_path, paper):
+    prog = tmp_path / "p.ngc"
+    prog.write_text("G0 X5 Y5 Z45\nG2 X5 Y5 I-5 J0 F900\nG0 Z50\nM2\n")
+    outs = {ext: tmp_path / f"legs{ext}" for ext in (".csv", ".npy", ".npz")}
+    for ext, out in outs.items():
+        args = ["post", str(prog), "-m", "paper", "-o", str(out)]
+        if ext == ".csv":
+            args += [
+                "--poses",
+                str(tmp_path / "poses.csv"),
+                "--report",
+                str(tmp_path / "r.json"),
+                "--plot",
+                str(tmp_path / "p.png"),
+            ]
+        assert main(args) == 0
+    rec = np.load(outs[".npy"])
+    assert rec.dtype.names == ("t", "line", "l1", "l2", "l3", "l4", "l5", "l6")
+    header = outs[".csv"].read_text().splitlines()[0]
+    assert header == "t,line,l1,l2,l3,l4,l5,l6"
+    csv = np.genfromtxt(outs[".csv"], delimiter=",", names=True)
+    for name in rec.dtype.names:
+        np.testing.assert_array_equal(csv[name], rec[name])  # shortest repr reads back exactly
+    z = np.load(outs[".npz"])
+    np.testing.assert_array_equal(z["values"][:, 2], rec["l3"])
+    assert list(z["columns"]) == [f"l{i}" for i in range(1, 7)]
+    assert (tmp_path / "poses.csv").read_text().startswith("t,line,x,y,z,roll,pitch,yaw\n")
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["fits"] and r["samples"] == len(rec) and r["violations"] == []
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.part"))
+
+
+def test_cli_exit_1_on_violations_with_outputs_and_2_on_bad_input(tmp_path, capsys):
+    prog = tmp_path / "deep.ngc"
+    prog.write_text("G0 Z50\nG1 Z160 F600\nM2\n")  # plate 110 mm down: legs retract past 380
+    out = tmp_path / "l.npy"
+    assert main(["post", str(prog), "-o", str(out), "--report", str(tmp_path / "r.json")]) == 1
+    assert out.exists() and json.loads((tmp_path / "r.json").read_text())["violations"]
+    assert "violations:" in capsys.readouterr().out
+    bad = tmp_path / "bad.ngc"
+    bad.write_text("G0 X1\nG1 X2 X3 F100\n")
+    assert main(["post", str(bad), "-o", str(tmp_path / "x.npy")]) == 2
+    assert capsys.readouterr().err.strip() == f"{bad}:2:7: error: Multiple x words on one line"
+    assert not (tmp_path / "x.npy").exists() and not list(tmp_path.glob("*.part"))
+    assert main(["post", str(prog), "-o", str(tmp_path / "x.txt")]) == 2
+    assert "unknown output type '.txt'" in capsys.readouterr().err
+
+
+def test_parquet_output(tmp_path):
+    pytest.importorskip("pyarrow", reason="parquet output needs pyarrow")
+    import pyarrow.parquet as pq
+
+    prog = tmp_path / "p.ngc"
+    prog.write_text("G1 X5 F600\nM2\n")
+    assert main(["post", str(prog), "-o", str(tmp_path / "l.parquet"), "--rate", "100"]) == 0
+    table = pq.read_table(tmp_path / "l.parquet")
+    assert table.column_names == ["t", "line", "l1", "l2", "l3", "l4", "l5", "l6"]
+    assert math.isclose(table.column("t")[1].as_py(), 0.01)
+
+
+def test_default_run_is_the_demo():
+    proc = subprocess.run(["hexapod", "post"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "pocket.ngc on paper" in proc.stdout and "fits the machine" in proc.stdout
