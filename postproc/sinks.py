@@ -84,7 +84,7 @@ def _npy_header(descr: object, shape: tuple[int, ...]) -> bytes:
     can be overwritten in place with the final shape.
     """
     text = repr({"descr": descr, "fortran_order": False, "shape": shape})
-    widest = repr({"descr": descr, "fortran_order": False, "shape": (10**20,) + shape[1:]})
+    widest = repr({"descr": descr, "fortran_order": False, "shape": (10**20, *shape[1:])})
     total = -(-(len(widest) + 11) // 64) * 64
     body_len = total - 10
     text = text + " " * (body_len - len(text) - 1) + "\n"

@@ -30,7 +30,7 @@ def test_straight_feed_ramps_cruises_and_takes_the_right_time(m):
     expected = 2 * v / a + (100 - v * v / a) / v  # two ramps of v/a s and v²/2a mm, then cruise
     assert planner.duration == pytest.approx(expected, abs=1e-12)
     speed = np.diff(pos[:, 0]) / planner.dt
-    ramp = int(math.ceil(v / a / planner.dt)) + 1
+    ramp = math.ceil(v / a / planner.dt) + 1
     np.testing.assert_allclose(speed[ramp:-ramp], v, atol=1e-9)
     assert speed.max() <= v + 1e-9
     assert np.all(np.abs(np.diff(speed)) / planner.dt <= a + 1e-6)
@@ -69,7 +69,7 @@ def test_the_path_passes_through_every_programmed_point(m):
     text = "G1 X5 Y1 F900\nG1 X9 Y-2\nG2 X13 Y-2 I2 J0\nG1 X13 Y4 Z1\nG0 X0 Y0 Z0\n"
     planner = Planner(m)
     points = [(5, 1, 0), (9, -2, 0), (13, -2, 0), (13, 4, 1), (0, 0, 0)]
-    _, t, pos, _ = sample(m, text)
+    _, _t, pos, _ = sample(m, text)
     for p in points:
         d = np.min(np.linalg.norm(pos[:, :3] - np.array(p), axis=1))
         assert d <= 50 * planner.dt  # sampled near every point at up to 50 mm/s
@@ -93,7 +93,7 @@ def test_buffering_does_not_change_the_path(m, monkeypatch):
 
 
 def test_dwell_holds_and_stops_stop(m):
-    planner, t, pos, line = sample(m, "G1 X10 F600\nG4 P0.5\nG1 X20\nM0\nG1 X30\n")
+    planner, _t, pos, line = sample(m, "G1 X10 F600\nG4 P0.5\nG1 X20\nM0\nG1 X30\n")
     held = line == 2
     assert held.sum() == pytest.approx(0.5 / planner.dt, abs=1)
     assert np.all(pos[held, 0] == 10.0)
@@ -103,7 +103,7 @@ def test_dwell_holds_and_stops_stop(m):
 
 
 def test_inverse_time_and_rotary_interpolation(m):
-    planner, t, pos, line = sample(m, "G93 G1 X10 A20 F6\n")  # 1/6 min = 10 s
+    planner, _t, pos, _line = sample(m, "G93 G1 X10 A20 F6\n")  # 1/6 min = 10 s
     assert planner.duration == pytest.approx(10.0)
     moving = (pos[:, 0] > 0) & (pos[:, 0] < 10)
     np.testing.assert_allclose(pos[moving, 3], 2.0 * pos[moving, 0], atol=1e-9)
