@@ -6,13 +6,15 @@ drive receives them), ``base_angle`` and ``plate_angle`` (joint cones),
 ``condition`` (homogeneous Jacobian condition number, near-singular poses) and
 ``clearance`` (least distance between leg axes against the leg diameter).
 
-The condition number and the clearance are exact on every sample without an
+The condition number and the clearance are certified on every sample without an
 SVD or a segment-distance computation per sample: both are computed exactly at
-anchor samples (every 32nd), and between anchors bounded from them with
-Lipschitz bounds (singular values move by at most the Frobenius norm of the
-Jacobian's change; segment distances by at most the joints' displacement). A
-sample is computed exactly wherever its bound could reach the limit or the
-extreme reported so far.
+anchor samples (every 16th for the condition number, every 32nd for the
+clearance) and bounded between anchors (singular values move by at most the
+Frobenius norm of the Jacobian's change, Weyl; a segment distance by at most the
+joints' displacement). Every sample whose bound could reach its limit is
+computed exactly, so no violation is missed or invented. The reported extremes
+``condition_max`` and ``clearance_min`` are over the exactly computed samples;
+``condition_bound`` and ``clearance_bound`` are certified over all samples.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ from numpy.typing import NDArray
 from . import kinematics as kin
 from .machine import Machine
 
-ANCHOR = 32
+COND_ANCHOR = 16
+GAP_ANCHOR = 32
 
 
 def _tail(diffs: NDArray[np.float64], n: int) -> NDArray[np.float64]:
@@ -36,6 +39,30 @@ def _tail(diffs: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     if k:
         out[n - k :] = diffs[len(diffs) - k :]
     return out
+
+
+def _group_distance(x: NDArray, group: int, per_leg: bool = False) -> NDArray:
+    """Distance of each column of x (k, n) from the first column of its group of ``group``.
+
+    The plain Euclidean norm over all k rows, or with ``per_leg`` the largest of the
+    six 3-vectors of an (18, n) array laid out (coordinate, leg).
+    """
+    k, n = x.shape
+    pad = -n % group
+    if pad:
+        x = np.concatenate([x, np.repeat(x[:, -1:], pad, axis=1)], axis=1)
+    g = x.reshape(k, -1, group)
+    diff = g - g[:, :, :1]
+    if per_leg:
+        sq = (diff * diff).reshape(3, 6, -1, group).sum(axis=0)
+        return np.sqrt(sq.max(axis=0)).reshape(-1)[:n]
+    return np.sqrt(np.einsum("kgj,kgj->gj", diff, diff)).reshape(-1)[:n]
+
+
+def _ratio(sv: NDArray) -> NDArray:
+    """σmax/σmin per row of singular values; inf where singular."""
+    with np.errstate(divide="ignore"):
+        return np.where(sv[:, -1] > 0, sv[:, 0] / sv[:, -1], np.inf)
 
 
 def _pair(index: int) -> tuple[int, tuple[int, int]]:
@@ -94,7 +121,11 @@ class Stats:
     base_angle_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     plate_angle_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     condition_max: float = 0.0
+    condition_bound: float = 0.0
+    """Certified upper bound of the condition number over every sample."""
     clearance_min: float = np.inf
+    clearance_bound: float = np.inf
+    """Certified lower bound of the leg-axis distance over every sample."""
     pose_min: NDArray[np.float64] = field(default_factory=lambda: np.full(6, np.inf))
     pose_max: NDArray[np.float64] = field(default_factory=lambda: np.full(6, -np.inf))
 
@@ -136,104 +167,127 @@ class Checker:
         """Check one block: features (12, n), leg vectors d (3, 6, n), lengths (n, 6)."""
         st = self.stats
         n = len(t)
+        lim = self.limits
+        m = self.m
         np.minimum(st.pose_min, pose.min(axis=0), out=st.pose_min)
         np.maximum(st.pose_max, pose.max(axis=0), out=st.pose_max)
         np.minimum(st.length_min, lengths.min(axis=0), out=st.length_min)
         np.maximum(st.length_max, lengths.max(axis=0), out=st.length_max)
-        m = self.m
         self._check("length", t, line, lengths < m.min_length, lengths, m.min_length, low=True)
         self._check("length", t, line, lengths > m.max_length, lengths, m.max_length)
 
         hist = np.concatenate([self._prev, lengths])
-        speed = _tail(np.diff(hist, axis=0) / self.dt, n)
-        accel = _tail(np.diff(hist, 2, axis=0) / self.dt**2, n)
+        self.last_speed = np.abs(_tail(np.diff(hist, axis=0), n)) / self.dt
+        self.last_accel = np.abs(_tail(np.diff(hist, 2, axis=0), n)) / self.dt**2
         self._prev = hist[-2:]
-        abs_v, abs_a = np.abs(speed), np.abs(accel)
-        self.last_speed, self.last_accel = abs_v, abs_a
-        np.maximum(st.speed_max, abs_v.max(axis=0), out=st.speed_max)
-        np.maximum(st.accel_max, abs_a.max(axis=0), out=st.accel_max)
-        self._check("speed", t, line, abs_v > self.limits["speed"], abs_v, self.limits["speed"])
-        self._check("accel", t, line, abs_a > self.limits["accel"], abs_a, self.limits["accel"])
+        np.maximum(st.speed_max, self.last_speed.max(axis=0), out=st.speed_max)
+        np.maximum(st.accel_max, self.last_accel.max(axis=0), out=st.accel_max)
+        v, a = self.last_speed, self.last_accel
+        self._check("speed", t, line, v > lim["speed"], v, lim["speed"])
+        self._check("accel", t, line, a > lim["accel"], a, lim["accel"])
 
         u = d / lengths.T[None]
-        base_cos = np.einsum("cin,ic->in", u, m.base_axes)
-        R = feats[:9].reshape(3, 3, n)
-        plate_axes = np.einsum("jkn,ik->jin", R, m.plate_axes)
-        plate_cos = np.einsum("cin,cin->in", u, plate_axes)
-        base_ang = np.degrees(np.arccos(np.clip(base_cos, -1, 1))).T
-        plate_ang = np.degrees(np.arccos(np.clip(plate_cos, -1, 1))).T
-        np.maximum(st.base_angle_max, base_ang.max(axis=0), out=st.base_angle_max)
-        np.maximum(st.plate_angle_max, plate_ang.max(axis=0), out=st.plate_angle_max)
-        lim = self.limits
-        self._check(
-            "base_angle", t, line, base_ang > lim["base_angle"], base_ang, lim["base_angle"]
-        )
-        self._check(
-            "plate_angle", t, line, plate_ang > lim["plate_angle"], plate_ang, lim["plate_angle"]
-        )
+        base_cos = self._base_cos(u)
+        plate_cos = self._plate_cos(u, feats, n)
+        for name, cos, out in (
+            ("base_angle", base_cos, st.base_angle_max),
+            ("plate_angle", plate_cos, st.plate_angle_max),
+        ):
+            worst = np.degrees(np.arccos(np.clip(cos.min(axis=1), -1.0, 1.0)))
+            np.maximum(out, worst, out=out)
+            over = cos.T < np.cos(np.radians(lim[name]))
+            if over.any():
+                ang = np.degrees(np.arccos(np.clip(cos.T, -1.0, 1.0)))
+                self._check(name, t, line, over, ang, lim[name])
+            else:
+                self._check(name, t, line, over, over, lim[name])
 
         cond = self._condition(u, feats[9:], n)
         self._check("condition", t, line, cond > lim["condition"], cond, lim["condition"])
-        dist, pair = self._clearance(d, feats[9:], n)
+        dist, pair = self._clearance(d, n)
         self._check(
             "clearance", t, line, dist < lim["clearance"], dist, lim["clearance"], True, pair
         )
         self._k0 += n
 
+    def _base_cos(self, u: NDArray) -> NDArray:
+        """cos of each leg's angle to its base joint axis, (6, n)."""
+        axes = self.m.base_axes
+        if np.all(axes == (0.0, 0.0, 1.0)):
+            return u[2]
+        return np.einsum("cin,ic->in", u, axes)
+
+    def _plate_cos(self, u: NDArray, feats: NDArray, n: int) -> NDArray:
+        """cos of each leg's angle to its plate joint axis carried by R, (6, n)."""
+        axes = self.m.plate_axes
+        if np.all(axes == (0.0, 0.0, 1.0)):  # R·ẑ is R's third column: entries 2, 5, 8
+            return u[0] * feats[2] + u[1] * feats[5] + u[2] * feats[8]
+        R = feats[:9].reshape(3, 3, n)
+        return np.einsum("cin,ckn,ik->in", u, R, axes)
+
     def _condition(self, u: NDArray, T: NDArray, n: int) -> NDArray[np.float64]:
-        """Per sample: the exact condition number where it matters, an upper bound elsewhere."""
-        w = np.cross(self._B - T[:, None, :], u, axis=0) / self._L
-        J = np.concatenate([u, w], axis=0).transpose(2, 1, 0)  # (n, leg, col)
-        anchors = np.arange(0, n, ANCHOR)
-        sv = np.linalg.svd(J[anchors], compute_uv=False)
-        a_of = np.arange(n) // ANCHOR
-        delta = np.sqrt(np.einsum("nij,nij->n", J - J[anchors][a_of], J - J[anchors][a_of]))
-        smax, smin = sv[a_of, 0], sv[a_of, -1]
+        """Condition number per sample: exact at anchors and wherever the limit is in reach.
+
+        Elsewhere the value returned is 0 (certified below the limit by the bound).
+        """
+        B = self._B
+        r = B - T[:, None, :]
+        J = np.empty((6, 6, n))  # (column, leg, sample)
+        J[:3] = u
+        J[3] = (r[1] * u[2] - r[2] * u[1]) / self._L
+        J[4] = (r[2] * u[0] - r[0] * u[2]) / self._L
+        J[5] = (r[0] * u[1] - r[1] * u[0]) / self._L
+        anchors = np.arange(0, n, COND_ANCHOR)
+        sv = np.linalg.svd(J[:, :, anchors].transpose(2, 1, 0), compute_uv=False)
+        delta = _group_distance(J.reshape(36, n), COND_ANCHOR)
+        smax = np.repeat(sv[:, 0], COND_ANCHOR)[:n]
+        smin = np.repeat(sv[:, -1], COND_ANCHOR)[:n]
         with np.errstate(divide="ignore"):
             bound = np.where(smin > delta, (smax + delta) / (smin - delta), np.inf)
-        exact_anchor = np.where(sv[:, -1] > 0, sv[:, 0] / np.maximum(sv[:, -1], 1e-300), np.inf)
-        best = max(float(exact_anchor.max()), self.stats.condition_max)
-        need = np.flatnonzero(
-            (bound > min(best, self.limits["condition"])) & (np.arange(n) % ANCHOR != 0)
-        )
-        cond = bound.copy()
-        cond[anchors] = exact_anchor
+        cond = np.zeros(n)
+        cond[anchors] = _ratio(sv)
+        need = np.flatnonzero(bound > self.limits["condition"])
+        need = need[need % COND_ANCHOR != 0]
         if len(need):
-            s = np.linalg.svd(J[need], compute_uv=False)
-            cond[need] = np.where(s[:, -1] > 0, s[:, 0] / np.maximum(s[:, -1], 1e-300), np.inf)
-        exact = np.zeros(n, dtype=bool)
-        exact[anchors] = True
-        exact[need] = True
-        self.stats.condition_max = max(self.stats.condition_max, float(cond[exact].max()))
-        return np.where(exact, cond, 0.0)
+            cond[need] = _ratio(np.linalg.svd(J[:, :, need].transpose(2, 1, 0), compute_uv=False))
+        bound[anchors] = cond[anchors]
+        bound[need] = cond[need]
+        st = self.stats
+        st.condition_max = max(st.condition_max, float(cond.max()))
+        st.condition_bound = max(st.condition_bound, float(bound.max()))
+        return cond
 
-    def _clearance(self, d: NDArray, T: NDArray, n: int) -> tuple[NDArray, NDArray]:
-        """Least leg-axis distance per sample (exact where it could matter) and its pair."""
+    def _clearance(self, d: NDArray, n: int) -> tuple[NDArray, NDArray]:
+        """Least leg-axis distance per sample (exact where the limit is in reach) and its pair.
+
+        Elsewhere the value returned is +inf (certified above the limit by the bound).
+        """
         B = self.m.base_joints
-        top = (d + self._B).transpose(2, 1, 0)  # (n, leg, 3) plate joints in the base frame
-        anchors = np.arange(0, n, ANCHOR)
+        top = d + self._B  # (3, 6, n): plate joints in the base frame
+        anchors = np.arange(0, n, GAP_ANCHOR)
 
         def exact(idx: NDArray) -> NDArray:
-            g = top[idx]
+            g = top[:, :, idx].transpose(2, 1, 0)
             return kin._segment_distance(B[_PAIR_I], g[:, _PAIR_I], B[_PAIR_J], g[:, _PAIR_J])
 
-        da = exact(anchors)  # (a, 15)
-        a_of = np.arange(n) // ANCHOR
-        eps = np.linalg.norm(top - top[anchors][a_of], axis=2).max(axis=1)
-        lower = da.min(axis=1)[a_of] - 2 * eps
-        best = min(float(da.min()), self.stats.clearance_min)
-        need = np.flatnonzero(
-            (lower < max(best, self.limits["clearance"])) & (np.arange(n) % ANCHOR != 0)
-        )
+        da = exact(anchors)
+        eps = _group_distance(top.reshape(18, n), GAP_ANCHOR, per_leg=True)
+        lower = np.repeat(da.min(axis=1), GAP_ANCHOR)[:n] - 2 * eps
         dist = np.full(n, np.inf)
         pair = np.zeros(n, dtype=np.int64)
         dist[anchors] = da.min(axis=1)
         pair[anchors] = da.argmin(axis=1)
+        need = np.flatnonzero(lower < self.limits["clearance"])
+        need = need[need % GAP_ANCHOR != 0]
         if len(need):
             dn = exact(need)
             dist[need] = dn.min(axis=1)
             pair[need] = dn.argmin(axis=1)
-        self.stats.clearance_min = min(self.stats.clearance_min, float(dist.min()))
+        lower[anchors] = dist[anchors]
+        lower[need] = dist[need]
+        st = self.stats
+        st.clearance_min = min(st.clearance_min, float(dist.min()))
+        st.clearance_bound = min(st.clearance_bound, float(lower.min()))
         return dist, pair
 
     # -- spans --------------------------------------------------------------------

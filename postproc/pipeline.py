@@ -211,7 +211,9 @@ class Job:
                 **lim,
             },
             "condition_max": st.condition_max,
+            "condition_bound": st.condition_bound,
             "clearance_min": None if math.isinf(st.clearance_min) else st.clearance_min,
+            "clearance_bound": None if math.isinf(st.clearance_bound) else st.clearance_bound,
             "violations": [s.as_dict() for s in r.spans],
             "warnings": r.warnings,
             "fit_feed": {

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import Arc, Dwell, Event, Feed, Move, Rapid
+from .canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
 from .machine import Machine
 
 _PLANE_AXES = {"XY": (0, 1, 2), "ZX": (2, 0, 1), "YZ": (1, 2, 0)}
@@ -71,17 +71,22 @@ class Limits:
 
 
 class _Rows:
-    """Raw segment fields appended per move (plain lists: cheap in the move loop)."""
+    """Raw segment fields appended per move: flat lists, cheap in the move loop.
 
-    def __init__(self) -> None:
+    Each row is a segment from the previous row's end (``start`` for the first)
+    to its own end. ``path`` indexes ``paths`` (the distinct path-control modes);
+    arc parameters are kept only for arc rows, with their row numbers.
+    """
+
+    def __init__(self, start: tuple) -> None:
+        self.start = start
         self.kind: list[int] = []
-        self.p0: list[tuple] = []
-        self.p1: list[tuple] = []
+        self.end: list[float] = []  # six values per row
         self.line: list[int] = []
-        self.speed: list[float] = []  # requested mm/s (deg/s); <0: -move time under G93; nan: rapid
-        self.exact: list[bool] = []
-        self.deviation: list[float] = []
+        self.speed: list[float] = []  # mm/s (deg/s); −T for a G93 move of T s; nan: rapid
+        self.path: list[int] = []
         self.hold: list[float] = []
+        self.arc_rows: list[int] = []
         self.arc: list[tuple] = []  # (plane code, centre a, centre b, sign, turns)
 
     def __len__(self) -> int:
@@ -161,56 +166,57 @@ class Planner:
         self.start = tuple(float(v) for v in start) if start is not None else (0.0,) * 6
         self.duration = 0.0
         self.sample_count = 0
+        self.paths: dict[PathControl, int] = {}
 
     # -- moves to rows --------------------------------------------------------------
 
     def samples(self, moves: Iterable[Move]) -> Iterator[SampleBlock]:
         """Sample blocks (at most CHUNK samples each) covering the whole program."""
-        rows = _Rows()
         here = self.start
+        rows = _Rows(here)
         carry = _Carry(self)
+        paths: dict[PathControl, int] = {}
+        self.paths = paths
         for m in moves:
-            if isinstance(m, Feed | Rapid):
-                if m.end == here and not isinstance(m, Arc):
+            cls = type(m)
+            if cls is Feed or cls is Arc or cls is Rapid:
+                end = m.end
+                if end == here and cls is not Arc:
                     continue
-                rows.kind.append(_KIND_ARC if isinstance(m, Arc) else _KIND_LINE)
-                rows.p0.append(here)
-                rows.p1.append(m.end)
-                rows.line.append(m.line)
-                if isinstance(m, Rapid):
+                if cls is Rapid:
                     rows.speed.append(math.nan)
                 elif m.time is not None:
                     rows.speed.append(-m.time)
                 else:
-                    rows.speed.append(m.feed / 60.0)  # type: ignore[operator]
-                path = m.path
-                rows.exact.append(path.exact)
-                rows.deviation.append(
-                    self.limits.deviation if path.tolerance is None else path.tolerance
-                )
-                rows.hold.append(0.0)
-                if isinstance(m, Arc):
-                    sign = 1.0 if m.direction == "ccw" else -1.0
+                    rows.speed.append(m.feed / 60.0)
+                path = paths.get(m.path)
+                if path is None:
+                    path = paths[m.path] = len(paths)
+                rows.path.append(path)
+                if cls is Arc:
+                    rows.arc_rows.append(len(rows.kind))
                     a, b, _ = _PLANE_AXES[m.plane]
+                    sign = 1.0 if m.direction == "ccw" else -1.0
                     rows.arc.append((_PLANE_CODE[m.plane], m.center[a], m.center[b], sign, m.turns))
+                    rows.kind.append(_KIND_ARC)
                 else:
-                    rows.arc.append((0, 0.0, 0.0, 0.0, 0))
-                here = m.end
-            elif isinstance(m, Dwell) or (isinstance(m, Event) and m.stops_motion):
+                    rows.kind.append(_KIND_LINE)
+                rows.end.extend(end)
+                rows.line.append(m.line)
+                rows.hold.append(0.0)
+                here = end
+            elif cls is Dwell or (cls is Event and m.stops_motion):
                 rows.kind.append(_KIND_HOLD)
-                rows.p0.append(here)
-                rows.p1.append(here)
+                rows.end.extend(here)
                 rows.line.append(m.line)
                 rows.speed.append(0.0)
-                rows.exact.append(True)
-                rows.deviation.append(0.0)
-                rows.hold.append(m.seconds if isinstance(m, Dwell) else 0.0)
-                rows.arc.append((0, 0.0, 0.0, 0.0, 0))
+                rows.path.append(-1)
+                rows.hold.append(m.seconds if cls is Dwell else 0.0)
             else:
                 continue
-            if len(rows) >= self.BUFFER:
+            if len(rows.kind) >= self.BUFFER:
                 yield from carry.feed(rows, final=False)
-                rows = _Rows()
+                rows = _Rows(here)
         yield from carry.feed(rows, final=True)
         self.duration = carry.t_end
         self.sample_count = carry.k
@@ -294,10 +300,12 @@ def _geometry(rows: _Rows, planner: Planner) -> dict[str, NDArray]:
     """Lengths, speed and acceleration limits, tangents and arc parameters per segment."""
     lim = planner.limits
     kind = np.array(rows.kind, dtype=np.int64)
-    p0 = np.array(rows.p0, dtype=np.float64)
-    p1 = np.array(rows.p1, dtype=np.float64)
-    d = p1 - p0
     n = len(kind)
+    p1 = np.array(rows.end, dtype=np.float64).reshape(n, 6)
+    p0 = np.empty_like(p1)
+    p0[0] = rows.start
+    p0[1:] = p1[:-1]
+    d = p1 - p0
     is_arc = kind == _KIND_ARC
     lin = np.linalg.norm(d[:, :3], axis=1)
     rot = np.linalg.norm(d[:, 3:], axis=1)
@@ -312,9 +320,9 @@ def _geometry(rows: _Rows, planner: Planner) -> dict[str, NDArray]:
     t_in[:] = t_line
     t_out[:] = t_line
     r_min = np.full(n, np.inf)
-    if is_arc.any():
-        ia = np.flatnonzero(is_arc)
-        a_raw = np.array([rows.arc[i] for i in ia], dtype=np.float64)
+    if rows.arc_rows:
+        ia = np.array(rows.arc_rows, dtype=np.int64)
+        a_raw = np.array(rows.arc, dtype=np.float64)
         plane = a_raw[:, 0].astype(np.int64)
         axes = _AXES_OF[plane]
         ca, cb, sign, turns = a_raw[:, 1], a_raw[:, 2], a_raw[:, 3], a_raw[:, 4]
@@ -376,12 +384,18 @@ def _geometry(rows: _Rows, planner: Planner) -> dict[str, NDArray]:
         vmax = vmax * factor
     vmax = np.minimum(vmax, np.sqrt(0.5 * lim.accel * r_min))
     vmax[hold] = 0.0
+    modes = list(planner.paths)
+    exact_of = np.array([p.exact for p in modes] + [True])
+    dev_of = np.array(
+        [lim.deviation if p.tolerance is None else p.tolerance for p in modes] + [0.0]
+    )
+    path = np.array(rows.path, dtype=np.int64)  # −1 (holds) picks the last entry
     return {
         "length": length,
         "vmax": vmax,
         "acc": acc,
-        "exact": np.array(rows.exact, dtype=bool),
-        "deviation": np.array(rows.deviation, dtype=np.float64),
+        "exact": exact_of[path],
+        "deviation": dev_of[path],
         "hold": np.array(rows.hold, dtype=np.float64),
         "is_hold": hold,
         "t_in": t_in,
