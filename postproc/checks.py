@@ -33,11 +33,11 @@ GAP_ANCHOR = 32
 
 
 def _tail(diffs: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    """The last n rows of diffs, zero-padded in front (no earlier sample to difference)."""
-    out = np.zeros((n, diffs.shape[1]))
-    k = min(n, len(diffs))
+    """The last n columns of diffs (6, m), zero-padded in front (no earlier sample)."""
+    out = np.zeros((diffs.shape[0], n))
+    k = min(n, diffs.shape[1])
     if k:
-        out[n - k :] = diffs[len(diffs) - k :]
+        out[:, n - k :] = diffs[:, diffs.shape[1] - k :]
     return out
 
 
@@ -148,7 +148,7 @@ class Checker:
         self.stats = Stats()
         self.spans: list[Span] = []
         self._open: dict[tuple, _Open] = {}
-        self._prev = np.empty((0, 6))  # the last two lengths of the previous block
+        self._prev = np.empty((6, 0))  # the last two lengths of the previous block
         self._k0 = 0  # global index of the block's first sample
         self._B = machine.base_joints.T[:, :, None]
         self._L = machine.characteristic_length
@@ -164,49 +164,73 @@ class Checker:
         d: NDArray[np.float64],
         lengths: NDArray[np.float64],
     ) -> None:
-        """Check one block: features (12, n), leg vectors d (3, 6, n), lengths (n, 6)."""
+        """Check one block: features (12, n), leg vectors d (3, 6, n), lengths (6, n)."""
         st = self.stats
         n = len(t)
         lim = self.limits
         m = self.m
         np.minimum(st.pose_min, pose.min(axis=0), out=st.pose_min)
         np.maximum(st.pose_max, pose.max(axis=0), out=st.pose_max)
-        np.minimum(st.length_min, lengths.min(axis=0), out=st.length_min)
-        np.maximum(st.length_max, lengths.max(axis=0), out=st.length_max)
-        self._check("length", t, line, lengths < m.min_length, lengths, m.min_length, low=True)
-        self._check("length", t, line, lengths > m.max_length, lengths, m.max_length)
+        lo, hi = lengths.min(axis=1), lengths.max(axis=1)
+        np.minimum(st.length_min, lo, out=st.length_min)
+        np.maximum(st.length_max, hi, out=st.length_max)
+        self._check(
+            "length",
+            t,
+            line,
+            lengths < m.min_length,
+            lengths,
+            m.min_length,
+            True,
+            lo.min() < m.min_length,
+        )
+        self._check(
+            "length",
+            t,
+            line,
+            lengths > m.max_length,
+            lengths,
+            m.max_length,
+            False,
+            hi.max() > m.max_length,
+        )
 
-        hist = np.concatenate([self._prev, lengths])
-        self.last_speed = np.abs(_tail(np.diff(hist, axis=0), n)) / self.dt
-        self.last_accel = np.abs(_tail(np.diff(hist, 2, axis=0), n)) / self.dt**2
-        self._prev = hist[-2:]
-        np.maximum(st.speed_max, self.last_speed.max(axis=0), out=st.speed_max)
-        np.maximum(st.accel_max, self.last_accel.max(axis=0), out=st.accel_max)
-        v, a = self.last_speed, self.last_accel
-        self._check("speed", t, line, v > lim["speed"], v, lim["speed"])
-        self._check("accel", t, line, a > lim["accel"], a, lim["accel"])
+        hist = np.concatenate([self._prev, lengths], axis=1)
+        v = np.abs(_tail(np.diff(hist, axis=1), n)) * (1.0 / self.dt)
+        a = np.abs(_tail(np.diff(hist, 2, axis=1), n)) * (1.0 / self.dt**2)
+        self._prev = hist[:, -2:]
+        self.last_speed, self.last_accel = v, a
+        v_hi, a_hi = v.max(axis=1), a.max(axis=1)
+        np.maximum(st.speed_max, v_hi, out=st.speed_max)
+        np.maximum(st.accel_max, a_hi, out=st.accel_max)
+        self._check(
+            "speed", t, line, v > lim["speed"], v, lim["speed"], False, v_hi.max() > lim["speed"]
+        )
+        self._check(
+            "accel", t, line, a > lim["accel"], a, lim["accel"], False, a_hi.max() > lim["accel"]
+        )
 
-        u = d / lengths.T[None]
-        base_cos = self._base_cos(u)
-        plate_cos = self._plate_cos(u, feats, n)
+        u = d / lengths[None]
         for name, cos, out in (
-            ("base_angle", base_cos, st.base_angle_max),
-            ("plate_angle", plate_cos, st.plate_angle_max),
+            ("base_angle", self._base_cos(u), st.base_angle_max),
+            ("plate_angle", self._plate_cos(u, feats, n), st.plate_angle_max),
         ):
-            worst = np.degrees(np.arccos(np.clip(cos.min(axis=1), -1.0, 1.0)))
-            np.maximum(out, worst, out=out)
-            over = cos.T < np.cos(np.radians(lim[name]))
-            if over.any():
-                ang = np.degrees(np.arccos(np.clip(cos.T, -1.0, 1.0)))
-                self._check(name, t, line, over, ang, lim[name])
-            else:
-                self._check(name, t, line, over, over, lim[name])
+            low_cos = cos.min(axis=1)
+            np.maximum(out, np.degrees(np.arccos(np.clip(low_cos, -1.0, 1.0))), out=out)
+            limit_cos = np.cos(np.radians(lim[name]))
+            hot = bool(low_cos.min() < limit_cos)
+            ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) if hot else cos
+            self._check(name, t, line, cos < limit_cos, ang, lim[name], False, hot)
 
         cond = self._condition(u, feats[9:], n)
-        self._check("condition", t, line, cond > lim["condition"], cond, lim["condition"])
-        dist, pair = self._clearance(d, n)
+        hot = bool(cond.max() > lim["condition"])
         self._check(
-            "clearance", t, line, dist < lim["clearance"], dist, lim["clearance"], True, pair
+            "condition", t, line, cond > lim["condition"], cond, lim["condition"], False, hot
+        )
+        dist, pair = self._clearance(d, n)
+        hot = bool(dist.min() < lim["clearance"])
+        self._check(
+            "clearance", t, line, dist < lim["clearance"], dist, lim["clearance"], True, hot, pair
         )
         self._k0 += n
 
@@ -300,16 +324,25 @@ class Checker:
         mask: NDArray,
         value: NDArray,
         limit: float,
-        low: bool = False,
+        low: bool,
+        hot: bool,
         pair: NDArray | None = None,
     ) -> None:
-        """Open, extend and close the spans of one quantity; ``low``: smaller is worse."""
+        """Open, extend and close the spans of one quantity (mask, value: (k, n) or (n,)).
+
+        ``low``: smaller is worse; ``hot``: any sample of the block violates (else the
+        call only closes spans left open by the previous block).
+        """
+        if not hot:
+            for key in [k for k in self._open if k[0] == quantity and k[2] == low]:
+                self.spans.append(self._open.pop(key).span)
+            return
         if mask.ndim == 1:
-            mask, value = mask[:, None], value[:, None]
-        n = len(mask)
-        for col in range(mask.shape[1]):
+            mask, value = mask[None], value[None]
+        n = mask.shape[1]
+        for col in range(mask.shape[0]):
             key = (quantity, col, low)
-            idx = np.flatnonzero(mask[:, col])
+            idx = np.flatnonzero(mask[col])
             opened = self._open.pop(key, None)
             if not len(idx):
                 if opened is not None:
@@ -321,9 +354,9 @@ class Checker:
                 self.spans.append(opened.span)
                 opened = None
             for r_i, run in enumerate(runs):
-                vals = value[run, col]
+                vals = value[col, run]
                 w = int(run[np.argmin(vals) if low else np.argmax(vals)])
-                worst = float(value[w, col])
+                worst = float(value[col, w])
                 lines = np.unique(line[run]).tolist()
                 if r_i == 0 and opened is not None:
                     sp = opened.span
@@ -337,7 +370,7 @@ class Checker:
                     leg, pr = (
                         _pair(pair[w])
                         if pair is not None
-                        else (col + 1 if mask.shape[1] == 6 else None, None)
+                        else (col + 1 if mask.shape[0] == 6 else None, None)
                     )
                     sp = Span(
                         quantity,

@@ -128,8 +128,8 @@ class Job:
         """Run without output; per line, how far over the speed/accel limits it goes."""
         over: dict[int, float] = {}
         for frame, checker in self._pass(scale, final=False, with_checker=True):
-            r_v = (checker.last_speed / checker.limits["speed"]).max(axis=1)
-            r_a = np.sqrt((checker.last_accel / checker.limits["accel"]).max(axis=1))
+            r_v = (checker.last_speed / checker.limits["speed"]).max(axis=0)
+            r_a = np.sqrt((checker.last_accel / checker.limits["accel"]).max(axis=0))
             ratio = np.maximum(r_v, r_a)
             for k in np.flatnonzero(ratio > 1.0):
                 for li in {int(frame.line[k]), int(frame.line[max(k - 1, 0)])}:
@@ -149,10 +149,10 @@ class Job:
         for block in planner.samples(self._moves(lambda w: warnings.append(str(w)))):
             feats = posemap.features(m, block.pos)
             d = kin.leg_vectors(m, feats)
-            lengths = np.sqrt(np.einsum("cin,cin->ni", d, d))
+            lengths = np.sqrt(np.einsum("cin,cin->in", d, d))  # (6, n): contiguous per leg
             pose = posemap.poses(m, feats)
             checker.update(block.t, block.line, pose, feats, d, lengths)
-            frame = Frame(block.t, block.line, block.pos, pose, lengths)
+            frame = Frame(block.t, block.line, block.pos, pose, lengths.T)
             if self.progress is not None:
                 self.progress(int(block.line[-1]))
             yield (frame, checker) if with_checker else frame

@@ -17,29 +17,45 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .machine import Machine
-from .rotation import matrix_from_rpy, rotation_entries, rpy_from_matrix
+from .rotation import matrix_from_rpy, rotation_entries
 
 
 def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:
     """(12, n): the row-major entries of R and then T, for positions pos (n, 6)."""
     n = len(pos)
+    cols = np.ascontiguousarray(pos.T)
     f = np.empty((12, n))
-    rotation_entries(np.radians(pos[:, 3:].T), f)
+    rotation_entries(np.radians(cols[3:]), f)
     home = machine.home[3:]
     if np.any(home != 0.0):
         R_home = matrix_from_rpy(home)
-        R = np.einsum("ijn,jk->ikn", f[:9].reshape(3, 3, n), R_home)
-        f[:9] = R.reshape(9, n)
-    R = f[:9].reshape(3, 3, n)
-    f[9:] = machine.tool_tip[:, None] - np.einsum("ijn,nj->in", R, pos[:, :3])
+        f[:9] = np.einsum("ijn,jk->ikn", f[:9].reshape(3, 3, n), R_home).reshape(9, n)
+    px, py, pz = cols[0], cols[1], cols[2]
+    tip = machine.tool_tip
+    for j in range(3):
+        np.subtract(tip[j], f[3 * j] * px + f[3 * j + 1] * py + f[3 * j + 2] * pz, out=f[9 + j])
     return f
 
 
 def poses(machine: Machine, feats: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Poses (n, 6) ``x, y, z, roll, pitch, yaw`` (mm, deg) from features (12, n)."""
-    n = feats.shape[1]
-    R = feats[:9].T.reshape(n, 3, 3)
-    return np.column_stack([feats[9:].T, rpy_from_matrix(R).reshape(n, 3)])
+    """Poses (n, 6) ``x, y, z, roll, pitch, yaw`` (mm, deg) from features (12, n).
+
+    Pitch is in [-90, 90]; at ±90 (gimbal lock) roll is 0 and yaw carries the turn.
+    """
+    f = feats
+    out = np.empty((f.shape[1], 6))
+    out[:, :3] = f[9:].T
+    cp = np.hypot(f[0], f[3])
+    locked = cp < 1e-12
+    out[:, 4] = np.degrees(np.arcsin(np.clip(-f[6], -1.0, 1.0)))
+    roll = np.arctan2(f[7], f[8])
+    yaw = np.arctan2(f[3], f[0])
+    if locked.any():
+        roll[locked] = 0.0
+        yaw[locked] = np.arctan2(-f[1][locked], f[4][locked])
+    out[:, 3] = np.degrees(roll)
+    out[:, 5] = np.degrees(yaw)
+    return out
 
 
 def home_position(machine: Machine) -> NDArray[np.float64]:

@@ -151,7 +151,7 @@ class Planner:
     """
 
     BUFFER = 4096
-    CHUNK = 65536
+    CHUNK = 16384
 
     def __init__(
         self,
