@@ -8,8 +8,7 @@ drive receives them), ``base_angle`` and ``plate_angle`` (joint cones),
 
 The condition number and the clearance are certified on every sample without an
 SVD or a segment-distance computation per sample: both are computed exactly at
-anchor samples (every 16th for the condition number, every 32nd for the
-clearance) and bounded between anchors (singular values move by at most the
+anchor samples (every 32nd) and bounded between anchors (singular values move by at most the
 Frobenius norm of the Jacobian's change, Weyl; a segment distance by at most the
 joints' displacement). Every sample whose bound could reach its limit is
 computed exactly, so no violation is missed or invented. The reported extremes
@@ -28,7 +27,7 @@ from numpy.typing import NDArray
 from . import kinematics as kin
 from .machine import Machine
 
-COND_ANCHOR = 16
+COND_ANCHOR = 32
 GAP_ANCHOR = 32
 
 
@@ -41,22 +40,12 @@ def _tail(diffs: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     return out
 
 
-def _group_distance(x: NDArray, group: int, per_leg: bool = False) -> NDArray:
-    """Distance of each column of x (k, n) from the first column of its group of ``group``.
-
-    The plain Euclidean norm over all k rows, or with ``per_leg`` the largest of the
-    six 3-vectors of an (18, n) array laid out (coordinate, leg).
-    """
-    k, n = x.shape
-    pad = -n % group
-    if pad:
-        x = np.concatenate([x, np.repeat(x[:, -1:], pad, axis=1)], axis=1)
-    g = x.reshape(k, -1, group)
-    diff = g - g[:, :, :1]
-    if per_leg:
-        sq = (diff * diff).reshape(3, 6, -1, group).sum(axis=0)
-        return np.sqrt(sq.max(axis=0)).reshape(-1)[:n]
-    return np.sqrt(np.einsum("kgj,kgj->gj", diff, diff)).reshape(-1)[:n]
+def _jacobians(u: NDArray, w: NDArray, idx: NDArray) -> NDArray:
+    """Homogeneous twist Jacobians (m, 6, 6) at samples idx: row i = [u_i, w_i]."""
+    J = np.empty((len(idx), 6, 6))
+    J[:, :, :3] = u[:, :, idx].transpose(2, 1, 0)
+    J[:, :, 3:] = w[:, :, idx].transpose(2, 1, 0)
+    return J
 
 
 def _ratio(sv: NDArray) -> NDArray:
@@ -222,12 +211,13 @@ class Checker:
             ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) if hot else cos
             self._check(name, t, line, cos < limit_cos, ang, lim[name], False, hot)
 
-        cond = self._condition(u, feats[9:], n)
+        w, dj, eps = self._steps(u, d, feats[9:], n)
+        cond = self._condition(u, w, dj, n)
         hot = bool(cond.max() > lim["condition"])
         self._check(
             "condition", t, line, cond > lim["condition"], cond, lim["condition"], False, hot
         )
-        dist, pair = self._clearance(d, n)
+        dist, pair = self._clearance(d, eps, n)
         hot = bool(dist.min() < lim["clearance"])
         self._check(
             "clearance", t, line, dist < lim["clearance"], dist, lim["clearance"], True, hot, pair
@@ -249,21 +239,43 @@ class Checker:
         R = feats[:9].reshape(3, 3, n)
         return np.einsum("cin,ckn,ik->in", u, R, axes)
 
-    def _condition(self, u: NDArray, T: NDArray, n: int) -> NDArray[np.float64]:
+    def _steps(
+        self, u: NDArray, d: NDArray, T: NDArray, n: int
+    ) -> tuple[NDArray, NDArray, NDArray]:
+        """The Jacobians' angular rows w_i = (B_i − T) × u_i / L (3, 6, n), the Frobenius
+        norm of each sample's Jacobian change from the previous sample, and the
+        largest plate-joint step (both (n,), 0 for the first sample)."""
+        r = self._B - T[:, None, :]
+        inv_l = 1.0 / self._L
+        w = np.empty_like(u)
+        np.multiply(r[1] * u[2] - r[2] * u[1], inv_l, out=w[0])
+        np.multiply(r[2] * u[0] - r[0] * u[2], inv_l, out=w[1])
+        np.multiply(r[0] * u[1] - r[1] * u[0], inv_l, out=w[2])
+        du = np.diff(u.reshape(18, n), axis=1)
+        dw = np.diff(w.reshape(18, n), axis=1)
+        dg = np.diff(d.reshape(3, 6, n), axis=2)
+        g = np.sqrt(np.einsum("cin,cin->in", dg, dg)).max(axis=0)
+        dj = np.sqrt(np.einsum("kn,kn->n", du, du) + np.einsum("kn,kn->n", dw, dw))
+        return w, np.concatenate([[0.0], dj]), np.concatenate([[0.0], g])
+
+    def _since_anchor(self, step: NDArray, group: int) -> NDArray:
+        """Sum of steps from the start of each sample's group of ``group`` samples to it."""
+        c = np.cumsum(step)
+        n = len(c)
+        pad = -n % group
+        cg = np.concatenate([c, np.full(pad, c[-1])]).reshape(-1, group)
+        return (cg - cg[:, :1]).reshape(-1)[:n]
+
+    def _condition(self, u: NDArray, w: NDArray, dj: NDArray, n: int) -> NDArray[np.float64]:
         """Condition number per sample: exact at anchors and wherever the limit is in reach.
 
-        Elsewhere the value returned is 0 (certified below the limit by the bound).
+        A sample's Jacobian differs from its anchor's by at most the summed steps
+        ``dj`` (triangle inequality), and singular values move by at most that
+        (Weyl). Elsewhere the value is 0, certified below the limit.
         """
-        B = self._B
-        r = B - T[:, None, :]
-        J = np.empty((6, 6, n))  # (column, leg, sample)
-        J[:3] = u
-        J[3] = (r[1] * u[2] - r[2] * u[1]) / self._L
-        J[4] = (r[2] * u[0] - r[0] * u[2]) / self._L
-        J[5] = (r[0] * u[1] - r[1] * u[0]) / self._L
         anchors = np.arange(0, n, COND_ANCHOR)
-        sv = np.linalg.svd(J[:, :, anchors].transpose(2, 1, 0), compute_uv=False)
-        delta = _group_distance(J.reshape(36, n), COND_ANCHOR)
+        sv = np.linalg.svd(_jacobians(u, w, anchors), compute_uv=False)
+        delta = self._since_anchor(dj, COND_ANCHOR)
         smax = np.repeat(sv[:, 0], COND_ANCHOR)[:n]
         smin = np.repeat(sv[:, -1], COND_ANCHOR)[:n]
         with np.errstate(divide="ignore"):
@@ -273,7 +285,7 @@ class Checker:
         need = np.flatnonzero(bound > self.limits["condition"])
         need = need[need % COND_ANCHOR != 0]
         if len(need):
-            cond[need] = _ratio(np.linalg.svd(J[:, :, need].transpose(2, 1, 0), compute_uv=False))
+            cond[need] = _ratio(np.linalg.svd(_jacobians(u, w, need), compute_uv=False))
         bound[anchors] = cond[anchors]
         bound[need] = cond[need]
         st = self.stats
@@ -281,22 +293,18 @@ class Checker:
         st.condition_bound = max(st.condition_bound, float(bound.max()))
         return cond
 
-    def _clearance(self, d: NDArray, n: int) -> tuple[NDArray, NDArray]:
+    def _clearance(self, d: NDArray, eps_step: NDArray, n: int) -> tuple[NDArray, NDArray]:
         """Least leg-axis distance per sample (exact where the limit is in reach) and its pair.
 
-        Elsewhere the value returned is +inf (certified above the limit by the bound).
+        Between anchors every plate joint moves at most the summed largest step, and
+        a segment distance by at most twice that. Elsewhere the value is +inf,
+        certified above the limit.
         """
-        B = self.m.base_joints
-        top = d + self._B  # (3, 6, n): plate joints in the base frame
         anchors = np.arange(0, n, GAP_ANCHOR)
-
-        def exact(idx: NDArray) -> NDArray:
-            g = top[:, :, idx].transpose(2, 1, 0)
-            return kin._segment_distance(B[_PAIR_I], g[:, _PAIR_I], B[_PAIR_J], g[:, _PAIR_J])
-
-        da = exact(anchors)
-        eps = _group_distance(top.reshape(18, n), GAP_ANCHOR, per_leg=True)
-        lower = np.repeat(da.min(axis=1), GAP_ANCHOR)[:n] - 2 * eps
+        da = self._segments(d[:, :, anchors] + self._B)
+        lower = np.repeat(da.min(axis=1), GAP_ANCHOR)[:n] - 2 * self._since_anchor(
+            eps_step, GAP_ANCHOR
+        )
         dist = np.full(n, np.inf)
         pair = np.zeros(n, dtype=np.int64)
         dist[anchors] = da.min(axis=1)
@@ -304,7 +312,7 @@ class Checker:
         need = np.flatnonzero(lower < self.limits["clearance"])
         need = need[need % GAP_ANCHOR != 0]
         if len(need):
-            dn = exact(need)
+            dn = self._segments(d[:, :, need] + self._B)
             dist[need] = dn.min(axis=1)
             pair[need] = dn.argmin(axis=1)
         lower[anchors] = dist[anchors]
@@ -313,6 +321,12 @@ class Checker:
         st.clearance_min = min(st.clearance_min, float(dist.min()))
         st.clearance_bound = min(st.clearance_bound, float(lower.min()))
         return dist, pair
+
+    def _segments(self, top: NDArray) -> NDArray:
+        """Distances (m, 15) of all leg pairs for plate joints ``top`` (3, 6, m)."""
+        B = self.m.base_joints
+        g = top.transpose(2, 1, 0)
+        return kin._segment_distance(B[_PAIR_I], g[:, _PAIR_I], B[_PAIR_J], g[:, _PAIR_J])
 
     # -- spans --------------------------------------------------------------------
 
