@@ -122,7 +122,12 @@ class Stats:
 class Checker:
     """Checks sample blocks in order, keeping the state that spans block boundaries."""
 
-    def __init__(self, machine: Machine, dt: float) -> None:
+    def __init__(self, machine: Machine, dt: float, part: str = "all") -> None:
+        """``part``: ``all``, ``legs`` (stroke, speed, acceleration, joint angles) or
+        ``platform`` (condition number, clearance), so the two can run in two processes."""
+        if part not in ("all", "legs", "platform"):
+            raise ValueError(f"unknown check part {part!r}")
+        self.part = part
         self.m = machine
         self.dt = dt
         spec = machine.spec
@@ -153,13 +158,24 @@ class Checker:
         d: NDArray[np.float64],
         lengths: NDArray[np.float64],
     ) -> None:
-        """Check one block: features (12, n), leg vectors d (3, 6, n), lengths (6, n)."""
-        st = self.stats
+        """Check one block: poses (6, n), features (12, n), legs (3, 6, n), lengths (6, n)."""
         n = len(t)
+        if self.part != "platform":
+            self._legs(t, line, pose, lengths, n)
+        u = d / lengths[None]
+        if self.part != "platform":
+            self._angles(t, line, u, feats, n)
+        if self.part != "legs":
+            self._platform(t, line, u, d, feats, n)
+        self._k0 += n
+
+    def _legs(self, t: NDArray, line: NDArray, pose: NDArray, lengths: NDArray, n: int) -> None:
+        """Pose bounds; leg stroke, speed and acceleration."""
+        st = self.stats
         lim = self.limits
         m = self.m
-        np.minimum(st.pose_min, pose.min(axis=0), out=st.pose_min)
-        np.maximum(st.pose_max, pose.max(axis=0), out=st.pose_max)
+        np.minimum(st.pose_min, pose.min(axis=1), out=st.pose_min)
+        np.maximum(st.pose_max, pose.max(axis=1), out=st.pose_max)
         lo, hi = lengths.min(axis=1), lengths.max(axis=1)
         np.minimum(st.length_min, lo, out=st.length_min)
         np.maximum(st.length_max, hi, out=st.length_max)
@@ -199,7 +215,10 @@ class Checker:
             "accel", t, line, a > lim["accel"], a, lim["accel"], False, a_hi.max() > lim["accel"]
         )
 
-        u = d / lengths[None]
+    def _angles(self, t: NDArray, line: NDArray, u: NDArray, feats: NDArray, n: int) -> None:
+        """Joint cone angles at both ends of every leg."""
+        st = self.stats
+        lim = self.limits
         for name, cos, out in (
             ("base_angle", self._base_cos(u), st.base_angle_max),
             ("plate_angle", self._plate_cos(u, feats, n), st.plate_angle_max),
@@ -211,6 +230,11 @@ class Checker:
             ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) if hot else cos
             self._check(name, t, line, cos < limit_cos, ang, lim[name], False, hot)
 
+    def _platform(
+        self, t: NDArray, line: NDArray, u: NDArray, d: NDArray, feats: NDArray, n: int
+    ) -> None:
+        """Condition number and leg-to-leg clearance."""
+        lim = self.limits
         w, dj, eps = self._steps(u, d, feats[9:], n)
         cond = self._condition(u, w, dj, n)
         hot = bool(cond.max() > lim["condition"])
@@ -222,7 +246,6 @@ class Checker:
         self._check(
             "clearance", t, line, dist < lim["clearance"], dist, lim["clearance"], True, hot, pair
         )
-        self._k0 += n
 
     def _base_cos(self, u: NDArray) -> NDArray:
         """cos of each leg's angle to its base joint axis, (6, n)."""

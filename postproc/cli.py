@@ -9,7 +9,12 @@ its parser and sets ``func``. This module never imports ``service`` or
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+# The kernels here multiply many small matrices; BLAS threads only contend with the
+# second process of `hexapod post --jobs 2`. Set before numpy loads; a user's setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 

@@ -50,6 +50,13 @@ def register_post(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
     p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
     p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file (work offsets, G28/G30)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="processes: 2 checks in a second process (default: 2 for programs over 1 MB "
+        "on a machine with two cores or more, else 1)",
+    )
     p.set_defaults(func=run_post)
 
 
@@ -68,6 +75,7 @@ def run_post(args: argparse.Namespace) -> int:
         strict=args.strict,
         block_delete=args.block_delete,
         parameters=read_var_file(args.var) if args.var else None,
+        workers=_workers(args.jobs, program),
     )
     for out in (args.report, args.plot):
         if out and not Path(out).resolve().parent.is_dir():
@@ -110,6 +118,19 @@ def run_post(args: argparse.Namespace) -> int:
         )
     print(_summary(report, [a for a in (args.output, args.poses) if a]))
     return 0 if report["fits"] else 1
+
+
+def _workers(jobs: int | None, program: Path) -> int:
+    """Process count: as asked, or 2 for big programs when there is a second core."""
+    if jobs is not None:
+        if jobs < 1:
+            raise InputError("--jobs must be at least 1", "--jobs")
+        return min(jobs, 2)
+    try:
+        big = program.stat().st_size > 1 << 20
+    except OSError:
+        big = False
+    return 2 if big and (os.cpu_count() or 1) >= 2 else 1
 
 
 def _write_json(path: str, data: dict) -> None:

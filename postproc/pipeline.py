@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from . import kinematics as kin
 from . import posemap
-from .checks import Checker, Span
+from .checks import Checker, Span, Stats
 from .gcode import GCodeWarning, parse_file, parse_text
 from .machine import Machine
 from .trajectory import Planner
@@ -53,6 +53,8 @@ class Options:
     strict: bool = False
     block_delete: bool = False
     parameters: dict[int, float] | None = None
+    workers: int = 1
+    """2 runs the checks in a second process beside the planner (two cores)."""
 
 
 @dataclass
@@ -65,7 +67,8 @@ class Result:
     passes: int = 0
     duration: float = 0.0
     samples: int = 0
-    checker: Checker | None = None
+    stats: Stats | None = None
+    limits: dict[str, float] = field(default_factory=dict)
 
     @property
     def fits(self) -> bool:
@@ -116,63 +119,61 @@ class Job:
         if self.options.fit_feed:
             for n in range(1, FIT_PASSES + 1):
                 self.result.passes = n
-                ratios = self._dry_pass(scale)
-                if not ratios:
+                for _ in self._pass(scale, final=False):
+                    pass
+                if not self._over:
                     break
-                for line, ratio in ratios.items():
+                for line, ratio in self._over.items():
                     scale[line] = scale.get(line, 1.0) * FIT_MARGIN / ratio
         self.result.slowed = {k: v for k, v in sorted(scale.items()) if v < 1.0}
         yield from self._pass(scale, final=True)
 
-    def _dry_pass(self, scale: dict[int, float]) -> dict[int, float]:
-        """Run without output; per line, how far over the speed/accel limits it goes."""
-        over: dict[int, float] = {}
-        for frame, checker in self._pass(scale, final=False, with_checker=True):
-            r_v = (checker.last_speed / checker.limits["speed"]).max(axis=0)
-            r_a = np.sqrt((checker.last_accel / checker.limits["accel"]).max(axis=0))
-            ratio = np.maximum(r_v, r_a)
-            for k in np.flatnonzero(ratio > 1.0):
-                for li in {int(frame.line[k]), int(frame.line[max(k - 1, 0)])}:
-                    over[li] = max(over.get(li, 0.0), float(ratio[k]))
-        return over
-
-    def _pass(self, scale: dict[int, float], final: bool, with_checker: bool = False):
+    def _pass(self, scale: dict[int, float], final: bool) -> Iterator[Frame]:
+        """One pass over the program; a dry pass (not final) only measures fit-feed ratios."""
         m = self.machine
         warnings: list[str] = []
         planner = Planner(
-            m,
-            rate_hz=self.options.rate_hz,
-            feed_scale=scale,
-            start=posemap.home_position(m),
+            m, rate_hz=self.options.rate_hz, feed_scale=scale, start=posemap.home_position(m)
         )
-        checker = Checker(m, planner.dt)
-        for block in planner.samples(self._moves(lambda w: warnings.append(str(w)))):
-            feats = posemap.features(m, block.pos)
-            d = kin.leg_vectors(m, feats)
-            lengths = np.sqrt(np.einsum("cin,cin->in", d, d))  # (6, n): contiguous per leg
-            pose = posemap.poses(m, feats)
-            checker.update(block.t, block.line, pose, feats, d, lengths)
-            frame = Frame(block.t, block.line, block.pos, pose, lengths.T)
-            if self.progress is not None:
-                self.progress(int(block.line[-1]))
-            yield (frame, checker) if with_checker else frame
+        track = not final
+        checks: _Checks = (
+            _ProcessChecks(m, planner.dt, track)
+            if self.options.workers > 1
+            else _InlineChecks(m, planner.dt, track)
+        )
+        try:
+            for block in planner.samples(self._moves(lambda w: warnings.append(str(w)))):
+                if final or isinstance(checks, _InlineChecks):
+                    feats, d, lengths, pose = map_block(m, block.pos)
+                    checks.update(block.t, block.line, block.pos, (feats, d, lengths, pose))
+                    if final:
+                        yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
+                else:
+                    checks.update(block.t, block.line, block.pos, None)
+                if self.progress is not None:
+                    self.progress(int(block.line[-1]))
+            spans, stats, limits, over = checks.finish()
+        except BaseException:
+            checks.close()
+            raise
+        self._over = over
         if final:
             r = self.result
-            r.spans = checker.finish()
+            r.spans = spans
+            r.stats = stats
+            r.limits = limits
             r.warnings = warnings
             r.duration = planner.duration
             r.samples = planner.sample_count
-            r.checker = checker
 
     def report(self) -> dict[str, Any]:
         """The JSON summary of the finished job."""
         r = self.result
-        ck = r.checker
-        if ck is None:
+        if r.stats is None:
             raise RuntimeError("report() before frames() was consumed")
         m = self.machine
-        st = ck.stats
-        lim = ck.limits
+        st = r.stats
+        lim = r.limits
         legs = []
         for i in range(6):
             legs.append(
@@ -226,3 +227,120 @@ class Job:
             if self.options.fit_feed
             else None,
         }
+
+
+def map_block(m: Machine, pos: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Features (12, n), leg vectors (3, 6, n), lengths (6, n) and poses (6, n) of positions."""
+    feats = posemap.features(m, pos)
+    d = kin.leg_vectors(m, feats)
+    lengths = np.sqrt(np.einsum("cin,cin->in", d, d))
+    return feats, d, lengths, posemap.poses(m, feats)
+
+
+class _Checks:
+    """Where the checks of one pass run (here, or in a worker process)."""
+
+    def update(self, t: NDArray, line: NDArray, pos: NDArray, mapped: tuple | None) -> None:
+        raise NotImplementedError
+
+    def finish(self) -> tuple[list[Span], Stats, dict[str, float], dict[int, float]]:
+        """(spans, stats, limits, per-line fit-feed ratios over 1)."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release resources after an error."""
+
+
+class _InlineChecks(_Checks):
+    def __init__(self, m: Machine, dt: float, track: bool, part: str = "all") -> None:
+        self.m = m
+        self.checker = Checker(m, dt, part)
+        self.track = track
+        self.over: dict[int, float] = {}
+
+    def update(self, t, line, pos, mapped) -> None:
+        if mapped is None:
+            mapped = map_block(self.m, pos)
+        feats, d, lengths, pose = mapped
+        ck = self.checker
+        ck.update(t, line, pose, feats, d, lengths)
+        if self.track:
+            r_v = (ck.last_speed / ck.limits["speed"]).max(axis=0)
+            r_a = np.sqrt((ck.last_accel / ck.limits["accel"]).max(axis=0))
+            ratio = np.maximum(r_v, r_a)
+            for k in np.flatnonzero(ratio > 1.0):  # a difference involves this and the last line
+                for li in {int(line[k]), int(line[max(k - 1, 0)])}:
+                    self.over[li] = max(self.over.get(li, 0.0), float(ratio[k]))
+
+    def finish(self):
+        ck = self.checker
+        return ck.finish(), ck.stats, ck.limits, self.over
+
+
+def _worker(conn, m: Machine, dt: float) -> None:
+    """Child process: the platform checks of the blocks it is sent; answers with results."""
+    checks = _InlineChecks(m, dt, False, "platform")
+    try:
+        while True:
+            item = conn.recv()
+            if item is None:
+                break
+            checks.update(*item, None)
+        conn.send(("ok", checks.finish()))
+    except BaseException as exc:  # report, never hang the parent
+        import traceback
+
+        conn.send(("error", f"{exc!r}\n{traceback.format_exc()}"))
+    finally:
+        conn.close()
+
+
+class _ProcessChecks(_Checks):
+    """Leg checks here, platform checks (condition, clearance) in a spawned worker."""
+
+    def __init__(self, m: Machine, dt: float, track: bool) -> None:
+        import multiprocessing as mp
+
+        self.local = _InlineChecks(m, dt, track, "legs")
+        ctx = mp.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker, args=(child, m, dt), daemon=True)
+        self.proc.start()
+        child.close()
+
+    def update(self, t, line, pos, mapped) -> None:
+        try:
+            self.conn.send((t, line, pos))
+        except (BrokenPipeError, EOFError, OSError):
+            self._failed()
+        self.local.update(t, line, pos, mapped)
+
+    def _failed(self):
+        payload = "the worker exited"
+        try:
+            if self.conn.poll(1.0):
+                _, payload = self.conn.recv()
+        except (EOFError, OSError):
+            pass
+        raise RuntimeError(f"check worker failed: {payload}")
+
+    def finish(self):
+        try:
+            self.conn.send(None)
+            status, payload = self.conn.recv()
+        except (BrokenPipeError, EOFError, OSError):
+            self._failed()
+        self.proc.join()
+        if status != "ok":
+            raise RuntimeError(f"check worker failed: {payload}")
+        spans_p, stats_p, _, _ = payload
+        spans, stats, limits, over = self.local.finish()
+        for name in ("condition_max", "condition_bound", "clearance_min", "clearance_bound"):
+            setattr(stats, name, getattr(stats_p, name))
+        spans = sorted(spans + spans_p, key=lambda s: (s.t_start, s.quantity, s.leg or 0))
+        return spans, stats, limits, over
+
+    def close(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join()

@@ -38,23 +38,23 @@ def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def poses(machine: Machine, feats: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Poses (n, 6) ``x, y, z, roll, pitch, yaw`` (mm, deg) from features (12, n).
+    """Poses (6, n) ``x, y, z, roll, pitch, yaw`` (mm, deg) from features (12, n).
 
     Pitch is in [-90, 90]; at ±90 (gimbal lock) roll is 0 and yaw carries the turn.
     """
     f = feats
-    out = np.empty((f.shape[1], 6))
-    out[:, :3] = f[9:].T
+    out = np.empty((6, f.shape[1]))
+    out[:3] = f[9:]
     cp = np.hypot(f[0], f[3])
     locked = cp < 1e-12
-    out[:, 4] = np.degrees(np.arcsin(np.clip(-f[6], -1.0, 1.0)))
+    out[4] = np.degrees(np.arcsin(np.clip(-f[6], -1.0, 1.0)))
     roll = np.arctan2(f[7], f[8])
     yaw = np.arctan2(f[3], f[0])
     if locked.any():
         roll[locked] = 0.0
         yaw[locked] = np.arctan2(-f[1][locked], f[4][locked])
-    out[:, 3] = np.degrees(roll)
-    out[:, 5] = np.degrees(yaw)
+    out[3] = np.degrees(roll)
+    out[5] = np.degrees(yaw)
     return out
 
 

@@ -205,3 +205,26 @@ def test_default_run_is_the_demo():
     proc = subprocess.run(["hexapod", "post"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "pocket.ngc on paper" in proc.stdout and "fits the machine" in proc.stdout
+
+
+def test_two_processes_give_the_same_report(paper, tmp_path):
+    prog = tmp_path / "p.ngc"
+    prog.write_text("G0 X-30 Y-20 Z40\nG1 A8 B-6 X30 Y25 Z60 F2000\nG3 X-30 Y25 I-30 J0\nM2\n")
+    loose = Job(prog, paper)
+    for _ in loose.frames():
+        pass
+    r = loose.report()
+    data = tomllib.loads(paper.to_toml())  # limits inside the path's range: violations of each kind
+    data["control"]["max_condition"] = 0.5 * (r["condition_max"] + 20.2)
+    data["legs"]["diameter_mm"] = r["clearance_min"] + 0.2
+    data["legs"]["max_speed_mm_s"] = 0.9 * max(g["speed_max"] for g in r["legs"])
+    tight = machine.from_dict(data)
+    reports = []
+    for workers in (1, 2):
+        job = Job(prog, tight, Options(workers=workers))
+        lengths = np.concatenate([f.lengths for f in job.frames()])
+        reports.append((job.report(), lengths))
+    (one, l1), (two, l2) = reports
+    np.testing.assert_array_equal(l1, l2)
+    assert {v["quantity"] for v in one["violations"]} >= {"condition", "clearance", "speed"}
+    assert one == two
