@@ -123,8 +123,9 @@ class Checker:
     """Checks sample blocks in order, keeping the state that spans block boundaries."""
 
     def __init__(self, machine: Machine, dt: float, part: str = "all") -> None:
-        """``part``: ``all``, ``legs`` (stroke, speed, acceleration, joint angles) or
-        ``platform`` (condition number, clearance), so the two can run in two processes."""
+        """``part``: ``all``, ``legs`` (pose bounds, stroke, speed, acceleration) or
+        ``platform`` (joint angles, clearance, condition number), so that the checks
+        can be split between two processes."""
         if part not in ("all", "legs", "platform"):
             raise ValueError(f"unknown check part {part!r}")
         self.part = part
@@ -162,11 +163,14 @@ class Checker:
         n = len(t)
         if self.part != "platform":
             self._legs(t, line, pose, lengths, n)
+            if self.part == "legs":
+                self._k0 += n
+                return
         u = d / lengths[None]
-        if self.part != "platform":
-            self._angles(t, line, u, feats, n)
         if self.part != "legs":
-            self._platform(t, line, u, d, feats, n)
+            self._angles(t, line, u, feats, n)
+            self._gaps(t, line, d, n)
+            self._platform(t, line, u, feats, n)
         self._k0 += n
 
     def _legs(self, t: NDArray, line: NDArray, pose: NDArray, lengths: NDArray, n: int) -> None:
@@ -230,17 +234,21 @@ class Checker:
             ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) if hot else cos
             self._check(name, t, line, cos < limit_cos, ang, lim[name], False, hot)
 
-    def _platform(
-        self, t: NDArray, line: NDArray, u: NDArray, d: NDArray, feats: NDArray, n: int
-    ) -> None:
-        """Condition number and leg-to-leg clearance."""
+    def _platform(self, t: NDArray, line: NDArray, u: NDArray, feats: NDArray, n: int) -> None:
+        """Condition number of the Jacobian (near-singular poses)."""
         lim = self.limits
-        w, dj, eps = self._steps(u, d, feats[9:], n)
+        w, dj = self._steps(u, feats[9:], n)
         cond = self._condition(u, w, dj, n)
         hot = bool(cond.max() > lim["condition"])
         self._check(
             "condition", t, line, cond > lim["condition"], cond, lim["condition"], False, hot
         )
+
+    def _gaps(self, t: NDArray, line: NDArray, d: NDArray, n: int) -> None:
+        """Least distance between leg axes against the leg diameter."""
+        lim = self.limits
+        dg = np.diff(d, axis=2)
+        eps = np.concatenate([[0.0], np.sqrt(np.einsum("cin,cin->in", dg, dg)).max(axis=0)])
         dist, pair = self._clearance(d, eps, n)
         hot = bool(dist.min() < lim["clearance"])
         self._check(
@@ -262,12 +270,9 @@ class Checker:
         R = feats[:9].reshape(3, 3, n)
         return np.einsum("cin,ckn,ik->in", u, R, axes)
 
-    def _steps(
-        self, u: NDArray, d: NDArray, T: NDArray, n: int
-    ) -> tuple[NDArray, NDArray, NDArray]:
-        """The Jacobians' angular rows w_i = (B_i − T) × u_i / L (3, 6, n), the Frobenius
-        norm of each sample's Jacobian change from the previous sample, and the
-        largest plate-joint step (both (n,), 0 for the first sample)."""
+    def _steps(self, u: NDArray, T: NDArray, n: int) -> tuple[NDArray, NDArray]:
+        """The Jacobians' angular rows w_i = (B_i − T) × u_i / L (3, 6, n) and the
+        Frobenius norm of each sample's Jacobian change from the previous one (n,)."""
         r = self._B - T[:, None, :]
         inv_l = 1.0 / self._L
         w = np.empty_like(u)
@@ -276,10 +281,8 @@ class Checker:
         np.multiply(r[0] * u[1] - r[1] * u[0], inv_l, out=w[2])
         du = np.diff(u.reshape(18, n), axis=1)
         dw = np.diff(w.reshape(18, n), axis=1)
-        dg = np.diff(d.reshape(3, 6, n), axis=2)
-        g = np.sqrt(np.einsum("cin,cin->in", dg, dg)).max(axis=0)
         dj = np.sqrt(np.einsum("kn,kn->n", du, du) + np.einsum("kn,kn->n", dw, dw))
-        return w, np.concatenate([[0.0], dj]), np.concatenate([[0.0], g])
+        return w, np.concatenate([[0.0], dj])
 
     def _since_anchor(self, step: NDArray, group: int) -> NDArray:
         """Sum of steps from the start of each sample's group of ``group`` samples to it."""

@@ -229,12 +229,14 @@ class Job:
         }
 
 
-def map_block(m: Machine, pos: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+def map_block(
+    m: Machine, pos: NDArray[np.float64], with_poses: bool = True
+) -> tuple[NDArray, NDArray, NDArray, NDArray | None]:
     """Features (12, n), leg vectors (3, 6, n), lengths (6, n) and poses (6, n) of positions."""
     feats = posemap.features(m, pos)
     d = kin.leg_vectors(m, feats)
     lengths = np.sqrt(np.einsum("cin,cin->in", d, d))
-    return feats, d, lengths, posemap.poses(m, feats)
+    return feats, d, lengths, posemap.poses(m, feats) if with_poses else None
 
 
 class _Checks:
@@ -260,7 +262,7 @@ class _InlineChecks(_Checks):
 
     def update(self, t, line, pos, mapped) -> None:
         if mapped is None:
-            mapped = map_block(self.m, pos)
+            mapped = map_block(self.m, pos, with_poses=self.checker.part != "platform")
         feats, d, lengths, pose = mapped
         ck = self.checker
         ck.update(t, line, pose, feats, d, lengths)
@@ -277,70 +279,121 @@ class _InlineChecks(_Checks):
         return ck.finish(), ck.stats, ck.limits, self.over
 
 
-def _worker(conn, m: Machine, dt: float) -> None:
-    """Child process: the platform checks of the blocks it is sent; answers with results."""
+_SLOTS = 4
+"""Blocks in flight between the planner and the worker (shared-memory ring slots)."""
+
+
+def _slot_view(buf, slot: int, rows: int) -> NDArray[np.float64]:
+    """Slot ``slot`` of the ring as an (8, rows) array: t, line, then x y z a b c."""
+    return np.ndarray((8, rows), dtype=np.float64, buffer=buf, offset=slot * 8 * rows * 8)
+
+
+def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float) -> None:
+    """Child process: platform checks on the ring slots it is told about; then results."""
+    from multiprocessing import shared_memory
+
+    shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
     checks = _InlineChecks(m, dt, False, "platform")
     try:
         while True:
-            item = conn.recv()
+            item = inbox.recv()
             if item is None:
                 break
-            checks.update(*item, None)
-        conn.send(("ok", checks.finish()))
+            slot, n = item
+            v = _slot_view(shm.buf, slot, rows)
+            t, line, pos = v[0, :n].copy(), v[1, :n].astype(np.int64), v[2:, :n].T.copy()
+            free.release()
+            checks.update(t, line, pos, None)
+        outbox.send(("ok", checks.finish()))
     except BaseException as exc:  # report, never hang the parent
         import traceback
 
-        conn.send(("error", f"{exc!r}\n{traceback.format_exc()}"))
+        outbox.send(("error", f"{exc!r}\n{traceback.format_exc()}"))
     finally:
-        conn.close()
+        outbox.close()
+        shm.close()
 
 
 class _ProcessChecks(_Checks):
-    """Leg checks here, platform checks (condition, clearance) in a spawned worker."""
+    """Stroke, speed and acceleration here; joint angles, clearance and the condition
+    number in a spawned worker, fed through a shared-memory ring of blocks."""
 
     def __init__(self, m: Machine, dt: float, track: bool) -> None:
         import multiprocessing as mp
+        from multiprocessing import shared_memory
 
         self.local = _InlineChecks(m, dt, track, "legs")
+        self.rows = Planner.CHUNK
         ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker, args=(child, m, dt), daemon=True)
+        self.shm = shared_memory.SharedMemory(create=True, size=_SLOTS * 8 * self.rows * 8)
+        self.free = ctx.Semaphore(_SLOTS)
+        self.slot = 0
+        inbox, self.send_end = ctx.Pipe(duplex=False)
+        self.recv_end, outbox = ctx.Pipe(duplex=False)
+        args = (inbox, outbox, self.free, self.shm.name, self.rows, m, dt)
+        self.proc = ctx.Process(target=_worker, args=args, daemon=True)
         self.proc.start()
-        child.close()
+        inbox.close()
+        outbox.close()
 
     def update(self, t, line, pos, mapped) -> None:
+        n = len(t)
+        while not self.free.acquire(timeout=1.0):
+            if not self.proc.is_alive():
+                self._failed()
+        v = _slot_view(self.shm.buf, self.slot, self.rows)
+        v[0, :n] = t
+        v[1, :n] = line
+        v[2:, :n] = pos.T
         try:
-            self.conn.send((t, line, pos))
+            self.send_end.send((self.slot, n))
         except (BrokenPipeError, EOFError, OSError):
             self._failed()
+        self.slot = (self.slot + 1) % _SLOTS
         self.local.update(t, line, pos, mapped)
 
     def _failed(self):
         payload = "the worker exited"
         try:
-            if self.conn.poll(1.0):
-                _, payload = self.conn.recv()
+            if self.recv_end.poll(1.0):
+                _, payload = self.recv_end.recv()
         except (EOFError, OSError):
             pass
         raise RuntimeError(f"check worker failed: {payload}")
 
     def finish(self):
         try:
-            self.conn.send(None)
-            status, payload = self.conn.recv()
+            self.send_end.send(None)
+            status, payload = self.recv_end.recv()
         except (BrokenPipeError, EOFError, OSError):
             self._failed()
-        self.proc.join()
+        finally:
+            self.proc.join()
+            self._release()
         if status != "ok":
             raise RuntimeError(f"check worker failed: {payload}")
         spans_p, stats_p, _, _ = payload
         spans, stats, limits, over = self.local.finish()
-        for name in ("condition_max", "condition_bound", "clearance_min", "clearance_bound"):
+        for name in (
+            "condition_max",
+            "condition_bound",
+            "clearance_min",
+            "clearance_bound",
+            "base_angle_max",
+            "plate_angle_max",
+        ):
             setattr(stats, name, getattr(stats_p, name))
         spans = sorted(spans + spans_p, key=lambda s: (s.t_start, s.quantity, s.leg or 0))
         return spans, stats, limits, over
+
+    def _release(self) -> None:
+        if self.shm is not None:
+            self.shm.close()
+            self.shm.unlink()
+            self.shm = None
 
     def close(self) -> None:
         if self.proc.is_alive():
             self.proc.kill()
         self.proc.join()
+        self._release()
