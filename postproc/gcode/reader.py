@@ -46,26 +46,8 @@ class Block:
         self.message: str | None = None
 
 
-def word_column(raw: str, letter: str, occurrence: int = 1) -> int | None:
-    """1-based column of the ``occurrence``-th word ``letter`` outside comments."""
-    count = 0
-    in_paren = False
-    for i, ch in enumerate(raw):
-        if in_paren:
-            in_paren = ch != ")"
-        elif ch == "(":
-            in_paren = True
-        elif ch == ";":
-            return None
-        elif ch.upper() == letter:
-            count += 1
-            if count == occurrence:
-                return i + 1
-    return None
-
-
 def _code_columns(raw: str) -> list[int]:
-    """For each character kept in the code string, its 1-based column in ``raw``."""
+    """For each character outside comments and white space, its 1-based column in ``raw``."""
     cols = []
     in_paren = False
     for i, ch in enumerate(raw):
@@ -78,6 +60,12 @@ def _code_columns(raw: str) -> list[int]:
         elif not ch.isspace():
             cols.append(i + 1)
     return cols
+
+
+def word_column(raw: str, letter: str, occurrence: int = 1) -> int | None:
+    """1-based column of the ``occurrence``-th word ``letter`` outside comments."""
+    hits = [c for c in _code_columns(raw) if raw[c - 1].upper() == letter]
+    return hits[occurrence - 1] if len(hits) >= occurrence else None
 
 
 class Reader:
