@@ -1,0 +1,1 @@
+"""hexapod-post job service: REST API, durable job store, workers (see docs/service.md)."""

@@ -1,0 +1,746 @@
+"""The FastAPI application: machines and jobs under /api/v1, health, problem+json errors.
+
+Submissions are stored (program file written and synced, job row committed)
+before ``202 Accepted`` goes out, so an accepted job survives a crash; the
+dispatcher started with the app runs them. See docs/service.md.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import json
+import os
+import re
+import uuid
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from fastapi import Depends, FastAPI, Query, Request
+from fastapi import Path as PathParam
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from fastapi.sse import EventSourceResponse, ServerSentEvent
+from pydantic import BaseModel, Field
+from starlette.concurrency import run_in_threadpool
+
+from postproc import __version__, csvtable
+from postproc import machine as machine_mod
+from postproc.errors import InputError
+from postproc.gcode import parse_file
+
+from . import problems
+from .problems import Problem
+from .runner import Dispatcher, resolve_machine, result_dir
+from .settings import Settings
+from .store import TERMINAL, JobRow, Store, aware
+
+EXTENSIONS = (".nc", ".ngc", ".tap", ".gcode")
+JOB_ID = Annotated[str, PathParam(description="job id (32 hex digits)")]
+_JOB_ID = re.compile(r"[0-9a-f]{32}")
+FORMATS = {"csv": "text/csv", "ndjson": "application/x-ndjson", "npy": "application/x-npy"}
+FORMAT = Annotated[
+    Literal["csv", "ndjson", "npy"] | None,
+    Query(alias="format", description="overrides Accept: csv, ndjson or npy"),
+]
+
+
+# -- response models (they document the API in OpenAPI) ---------------------------
+
+
+class ProblemModel(BaseModel):
+    """RFC 9457 problem details; G-code errors add ``line`` and ``column``."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    line: int | None = None
+    column: int | None = None
+    field: str | None = None
+
+
+class MachineSummary(BaseModel):
+    name: str
+    source: Literal["preset", "registered"]
+    description: str = ""
+
+
+class MachineList(BaseModel):
+    machines: list[MachineSummary]
+
+
+class MachineDetail(MachineSummary):
+    spec: dict[str, Any]
+    toml: str
+
+
+class ProgramInfo(BaseModel):
+    name: str
+    size: int
+    lines: int
+
+
+class JobOptions(BaseModel):
+    rate: float | None = Field(None, gt=0, le=100_000, description="sample rate in Hz")
+    fit_feed: bool = False
+    strict: bool = False
+
+
+class Timings(BaseModel):
+    queued_s: float | None = None
+    run_s: float | None = None
+
+
+class JobModel(BaseModel):
+    id: str
+    status: Literal["queued", "running", "succeeded", "limits_violated", "failed", "cancelled"]
+    machine: str
+    program: ProgramInfo
+    options: JobOptions
+    progress: float = Field(ge=0, le=1)
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    timings: Timings
+    attempts: int
+    error: dict[str, Any] | None = None
+    report: dict[str, Any] | None = None
+    links: dict[str, str]
+
+
+class JobList(BaseModel):
+    items: list[JobModel]
+    total: int
+    limit: int
+    offset: int
+
+
+PROBLEMS: dict[int | str, dict[str, Any]] = {
+    code: {"model": ProblemModel, "content": {"application/problem+json": {}}}
+    for code in (400, 401, 404, 409, 413, 415, 422)
+}
+
+
+# -- the app ----------------------------------------------------------------------
+
+
+def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
+    """The service for ``settings``; ``start_workers=False`` serves the API only."""
+    settings.prepare()
+    state: dict[str, Any] = {}
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = Store(settings.database_url)
+        state["store"] = store
+        dispatcher = Dispatcher(settings, store) if start_workers else None
+        state["dispatcher"] = dispatcher
+        if dispatcher:
+            dispatcher.start()
+        yield
+        if dispatcher:
+            dispatcher.stop()
+        store.dispose()
+
+    app = FastAPI(
+        title="hexapod-post",
+        version=__version__,
+        summary="G-code to hexapod leg-length streams, as jobs.",
+        lifespan=lifespan,
+    )
+    problems.install(app)
+
+    def store() -> Store:
+        return state["store"]
+
+    def wake() -> None:
+        if state.get("dispatcher"):
+            state["dispatcher"].wake.set()
+
+    async def authorized(request: Request) -> None:
+        key = settings.api_key
+        if key is None:
+            return
+        given = request.headers.get("x-api-key")
+        auth = request.headers.get("authorization", "")
+        if given is None and auth.lower().startswith("bearer "):
+            given = auth[7:].strip()
+        if given is None or not hmac.compare_digest(given.encode(), key.encode()):
+            raise Problem(401, "missing or wrong API key (X-Api-Key or Authorization: Bearer)")
+
+    api = [Depends(authorized)]
+
+    @app.get("/healthz", tags=["health"], summary="Liveness")
+    async def healthz() -> dict[str, str]:
+        return {"status": "ok"}
+
+    @app.get("/readyz", tags=["health"], summary="Readiness: the store answers, workers run")
+    async def readyz() -> JSONResponse:
+        try:
+            await run_in_threadpool(store().list, None, None, None, 1, 0)
+        except Exception as exc:  # the store is down
+            raise Problem(503, f"job store unavailable: {type(exc).__name__}") from None
+        d = state.get("dispatcher")
+        if d is not None and not d.alive:
+            raise Problem(503, "job dispatcher stopped")
+        return JSONResponse({"status": "ready"})
+
+    # -- machines -------------------------------------------------------------
+
+    @app.get("/api/v1/machines", tags=["machines"], dependencies=api, response_model=MachineList)
+    async def list_machines() -> MachineList:
+        out = [
+            MachineSummary(
+                name=n, source="preset", description=machine_mod.load(n).spec.description
+            )
+            for n in machine_mod.presets()
+        ]
+        for row in await run_in_threadpool(store().machines):
+            spec = machine_mod.from_toml(row.toml).spec
+            out.append(
+                MachineSummary(name=row.name, source="registered", description=spec.description)
+            )
+        return MachineList(machines=out)
+
+    @app.get(
+        "/api/v1/machines/{name}",
+        tags=["machines"],
+        dependencies=api,
+        response_model=MachineDetail,
+        responses=PROBLEMS,
+    )
+    async def get_machine(name: str) -> MachineDetail:
+        source = "preset" if name in machine_mod.presets() else "registered"
+        try:
+            m = await run_in_threadpool(resolve_machine, store(), name)
+        except InputError:
+            raise Problem(404, f"no machine {name!r}") from None
+        return MachineDetail(
+            name=name,
+            source=source,
+            description=m.spec.description,
+            spec=m.spec.model_dump(mode="json", exclude_none=True),
+            toml=m.to_toml(),
+        )
+
+    @app.post(
+        "/api/v1/machines",
+        tags=["machines"],
+        dependencies=api,
+        status_code=201,
+        response_model=MachineDetail,
+        responses=PROBLEMS,
+        openapi_extra={
+            "requestBody": {
+                "content": {
+                    "application/toml": {"schema": {"type": "string"}},
+                    "text/plain": {"schema": {"type": "string"}},
+                    "multipart/form-data": {
+                        "schema": {
+                            "type": "object",
+                            "properties": {"machine": {"type": "string", "format": "binary"}},
+                            "required": ["machine"],
+                        }
+                    },
+                },
+                "required": True,
+            }
+        },
+    )
+    async def register_machine(request: Request) -> JSONResponse:
+        """Register a machine file (TOML); it is validated, 422 names the field."""
+        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if ctype == "multipart/form-data":
+            form = await request.form()
+            upload = form.get("machine")
+            if upload is None or isinstance(upload, str):
+                raise Problem(422, "machine: a machine file is required", field="machine")
+            raw = await upload.read(settings.max_upload + 1)
+        elif ctype in ("application/toml", "text/plain", "text/x-toml", "application/x-toml"):
+            raw = await _read_body(request, settings.max_upload)
+        else:
+            raise Problem(415, "send the machine file as application/toml, text/plain or multipart")
+        if len(raw) > settings.max_upload:
+            raise Problem(413, f"machine file over {settings.max_upload} bytes")
+        try:
+            text = raw.decode("utf-8")
+            m = machine_mod.from_toml(text, "machine file")
+        except UnicodeDecodeError:
+            raise Problem(422, "machine file is not UTF-8 text") from None
+        except InputError as exc:
+            raise problems.from_input_error(exc, 422, "Invalid machine file") from None
+        name = m.name
+        if name in machine_mod.presets() or not re.fullmatch(r"[A-Za-z0-9._-]{1,100}", name):
+            raise Problem(
+                409 if name in machine_mod.presets() else 422,
+                f"machine name {name!r} is a preset or not a plain name (letters, digits, . _ -)",
+                field="name",
+            )
+        if not await run_in_threadpool(store().add_machine, name, m.to_toml()):
+            raise Problem(409, f"a machine named {name!r} is already registered", field="name")
+        body = MachineDetail(
+            name=name,
+            source="registered",
+            description=m.spec.description,
+            spec=m.spec.model_dump(mode="json", exclude_none=True),
+            toml=m.to_toml(),
+        )
+        return JSONResponse(
+            body.model_dump(mode="json"),
+            status_code=201,
+            headers={"Location": f"/api/v1/machines/{name}"},
+        )
+
+    # -- jobs --------------------------------------------------------------------
+
+    @app.post(
+        "/api/v1/jobs",
+        tags=["jobs"],
+        dependencies=api,
+        status_code=202,
+        response_model=JobModel,
+        responses=PROBLEMS,
+        openapi_extra={
+            "parameters": [
+                {
+                    "name": n,
+                    "in": "query",
+                    "required": False,
+                    "schema": sch,
+                    "description": "with a text/plain body",
+                }
+                for n, sch in (
+                    ("machine", {"type": "string"}),
+                    ("rate", {"type": "number", "exclusiveMinimum": 0}),
+                    ("fit_feed", {"type": "boolean"}),
+                    ("strict", {"type": "boolean"}),
+                    ("name", {"type": "string"}),
+                )
+            ],
+            "requestBody": {
+                "content": {
+                    "multipart/form-data": {
+                        "schema": {
+                            "type": "object",
+                            "properties": {
+                                "program": {"type": "string", "format": "binary"},
+                                "machine": {"type": "string"},
+                                "rate": {"type": "number", "exclusiveMinimum": 0},
+                                "fit_feed": {"type": "boolean"},
+                                "strict": {"type": "boolean"},
+                            },
+                            "required": ["program", "machine"],
+                        }
+                    },
+                    "text/plain": {"schema": {"type": "string"}},
+                },
+                "required": True,
+            },
+        },
+    )
+    async def submit(request: Request) -> JSONResponse:
+        """Submit a G-code program (.nc .ngc .tap .gcode) for a machine; 202 with the job."""
+        declared = request.headers.get("content-length")
+        if declared and declared.isdigit() and int(declared) > settings.max_upload + (1 << 16):
+            raise Problem(413, f"program over the {settings.max_upload}-byte limit")
+        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        job_id = uuid.uuid4().hex
+        tmp = settings.programs / f".{job_id}.upload"
+        try:
+            if ctype == "multipart/form-data":
+                fields, name = await _receive_multipart(request, tmp, settings.max_upload)
+            elif ctype == "text/plain":
+                fields = dict(request.query_params)
+                name = fields.pop("name", None) or "program.ngc"
+                await _stream_to(request.stream(), tmp, settings.max_upload)
+            else:
+                raise Problem(
+                    415,
+                    "send the program as multipart/form-data (field 'program') "
+                    "or as a text/plain body",
+                )
+            _check_name(name)
+            options, machine = _options(fields)
+            try:
+                await run_in_threadpool(resolve_machine, store(), machine)
+            except InputError as exc:
+                raise Problem(422, f"machine: {exc.message}", field="machine") from None
+            lines, size = await run_in_threadpool(
+                _validate, tmp, name, settings.sync_validate_bytes, options.strict
+            )
+            path = settings.programs / f"{job_id}.ngc"
+            os.replace(tmp, path)
+            _fsync_dir(settings.programs)
+        finally:
+            tmp.unlink(missing_ok=True)
+        row = await run_in_threadpool(
+            store().create_job,
+            id=job_id,
+            machine=machine,
+            program_name=name,
+            program_size=size,
+            program_lines=lines,
+            options=options.model_dump(),
+        )
+        wake()
+        return JSONResponse(
+            _job(row).model_dump(mode="json"),
+            status_code=202,
+            headers={"Location": f"/api/v1/jobs/{row.id}"},
+        )
+
+    @app.get(
+        "/api/v1/jobs", tags=["jobs"], dependencies=api, response_model=JobList, responses=PROBLEMS
+    )
+    async def list_jobs(
+        status: Annotated[
+            Literal["queued", "running", "succeeded", "limits_violated", "failed", "cancelled"]
+            | None,
+            Query(description="only jobs in this state"),
+        ] = None,
+        since: Annotated[
+            datetime | None, Query(description="created at or after (ISO 8601)")
+        ] = None,
+        before: Annotated[datetime | None, Query(description="created before (ISO 8601)")] = None,
+        limit: Annotated[int, Query(ge=1, le=500)] = 50,
+        offset: Annotated[int, Query(ge=0)] = 0,
+    ) -> JobList:
+        rows, total = await run_in_threadpool(
+            store().list, status, _naive(since), _naive(before), limit, offset
+        )
+        return JobList(items=[_job(r) for r in rows], total=total, limit=limit, offset=offset)
+
+    async def _get(job_id: str) -> JobRow:
+        row = await run_in_threadpool(store().get, job_id) if _JOB_ID.fullmatch(job_id) else None
+        if row is None:
+            raise Problem(404, f"no job {job_id}")
+        return row
+
+    @app.get(
+        "/api/v1/jobs/{job_id}",
+        tags=["jobs"],
+        dependencies=api,
+        response_model=JobModel,
+        responses=PROBLEMS,
+    )
+    async def get_job(job_id: JOB_ID) -> JobModel:
+        return _job(await _get(job_id))
+
+    @app.get(
+        "/api/v1/jobs/{job_id}/events",
+        tags=["jobs"],
+        dependencies=api,
+        response_class=EventSourceResponse,
+        responses=PROBLEMS,
+    )
+    async def job_events(job_id: JOB_ID) -> AsyncIterator[ServerSentEvent]:
+        """Progress as server-sent events: ``status`` on every change, ``progress`` while
+        running, and a last event named after the end state."""
+        row = await _get(job_id)
+        seen: tuple | None = None
+        while True:
+            key = (row.status, round(row.progress, 3))
+            if key != seen:
+                seen = key
+                data = {"id": row.id, "status": row.status, "progress": row.progress}
+                name = (
+                    row.status
+                    if row.status in TERMINAL
+                    else ("progress" if row.status == "running" else "status")
+                )
+                yield ServerSentEvent(data=data, event=name)
+            if row.status in TERMINAL:
+                return
+            await asyncio.sleep(0.2)
+            row = await _get(job_id)
+
+    def _results(row: JobRow, what: str) -> Path:
+        if row.status not in ("succeeded", "limits_violated"):
+            raise Problem(409, f"job {row.id} is {row.status}: it has no results")
+        path = result_dir(settings, row.id) / what
+        if not path.exists():
+            raise Problem(409, f"job {row.id} has no {what}")
+        return path
+
+    def _stream(request: Request, job_id: str, fmt: str | None, what: str, columns: list[str]):
+        async def go():
+            row = await _get(job_id)
+            path = _results(row, what)
+            kind = _negotiate(fmt, request.headers.get("accept", ""))
+            if kind == "npy":
+                return FileResponse(path, media_type=FORMATS["npy"], filename=f"{job_id}-{what}")
+            return StreamingResponse(_table(path, columns, kind), media_type=FORMATS[kind])
+
+        return go()
+
+    @app.get("/api/v1/jobs/{job_id}/legs", tags=["jobs"], dependencies=api, responses=PROBLEMS)
+    async def job_legs(request: Request, job_id: JOB_ID, fmt: FORMAT = None) -> Response:
+        """The leg-length stream ``t, line, l1..l6`` as CSV, NDJSON or NPY."""
+        return await _stream(request, job_id, fmt, "legs.npy", ["l1", "l2", "l3", "l4", "l5", "l6"])
+
+    @app.get("/api/v1/jobs/{job_id}/poses", tags=["jobs"], dependencies=api, responses=PROBLEMS)
+    async def job_poses(request: Request, job_id: JOB_ID, fmt: FORMAT = None) -> Response:
+        """The pose stream ``t, line, x, y, z, roll, pitch, yaw`` as CSV, NDJSON or NPY."""
+        return await _stream(
+            request, job_id, fmt, "poses.npy", ["x", "y", "z", "roll", "pitch", "yaw"]
+        )
+
+    @app.get("/api/v1/jobs/{job_id}/report", tags=["jobs"], dependencies=api, responses=PROBLEMS)
+    async def job_report(job_id: JOB_ID) -> dict[str, Any]:
+        """The job's report (as `hexapod post --report` writes it)."""
+        row = await _get(job_id)
+        if row.report is None:
+            raise Problem(409, f"job {row.id} is {row.status}: it has no report")
+        return row.report
+
+    @app.delete(
+        "/api/v1/jobs/{job_id}",
+        tags=["jobs"],
+        dependencies=api,
+        status_code=204,
+        responses=PROBLEMS,
+    )
+    async def delete_job(job_id: JOB_ID) -> Response:
+        """Cancel a queued or running job; delete a finished one with its results."""
+        row = await _get(job_id)
+        if row.status in ("queued", "running"):
+            await run_in_threadpool(store().cancel, job_id)
+            return Response(status_code=204)
+        await run_in_threadpool(store().delete, job_id)
+        await run_in_threadpool(_remove_files, settings, job_id)
+        return Response(status_code=204)
+
+    return app
+
+
+# -- helpers ------------------------------------------------------------------------
+
+
+def _naive(dt: datetime | None) -> datetime | None:
+    """UTC without zone, as stored."""
+    if dt is None or dt.tzinfo is None:
+        return dt
+    from datetime import UTC
+
+    return dt.astimezone(UTC).replace(tzinfo=None)
+
+
+def _job(row: JobRow) -> JobModel:
+    created, started, finished = (
+        aware(row.created_at),
+        aware(row.started_at),
+        aware(row.finished_at),
+    )
+    timings = Timings(
+        queued_s=(started - created).total_seconds() if started else None,
+        run_s=(finished - started).total_seconds() if finished and started else None,
+    )
+    base = f"/api/v1/jobs/{row.id}"
+    return JobModel(
+        id=row.id,
+        status=row.status,
+        machine=row.machine,
+        program=ProgramInfo(name=row.program_name, size=row.program_size, lines=row.program_lines),
+        options=JobOptions(**(row.options or {})),
+        progress=1.0 if row.status in ("succeeded", "limits_violated") else row.progress,
+        created_at=created,
+        started_at=started,
+        finished_at=finished,
+        timings=timings,
+        attempts=row.attempts,
+        error=row.error,
+        report=row.report,
+        links={
+            "self": base,
+            "events": f"{base}/events",
+            "legs": f"{base}/legs",
+            "poses": f"{base}/poses",
+            "report": f"{base}/report",
+        },
+    )
+
+
+async def _read_body(request: Request, cap: int) -> bytes:
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > cap:
+            raise Problem(413, f"body over the {cap}-byte limit")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+async def _stream_to(chunks, path: Path, cap: int) -> None:
+    size = 0
+    with open(path, "wb") as f:
+        async for chunk in chunks:
+            size += len(chunk)
+            if size > cap:
+                raise Problem(413, f"program over the {cap}-byte limit")
+            f.write(chunk)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+async def _receive_multipart(request: Request, path: Path, cap: int) -> tuple[dict, str]:
+    try:
+        form = await request.form(max_part_size=cap + 1)
+    except Exception as exc:  # multipart parse failures of any kind
+        raise Problem(400, f"malformed multipart body: {exc}") from None
+    upload = form.get("program")
+    if upload is None or isinstance(upload, str):
+        raise Problem(422, "program: a G-code file is required in field 'program'", field="program")
+
+    async def chunks():
+        while True:
+            block = await upload.read(1 << 20)
+            if not block:
+                return
+            yield block
+
+    await _stream_to(chunks(), path, cap)
+    fields = {k: v for k, v in form.items() if isinstance(v, str)}
+    return fields, upload.filename or "program.ngc"
+
+
+def _check_name(name: str) -> None:
+    """File names are only ever labels (never paths); the extension must be G-code."""
+    if len(name) > 255 or any(c in name for c in "\0\r\n"):
+        raise Problem(422, "program name: too long or has control characters", field="program")
+    if not name.lower().endswith(EXTENSIONS):
+        raise Problem(415, f"program {name!r}: expected one of {', '.join(EXTENSIONS)}")
+
+
+_TRUE = {"1", "true", "yes", "on"}
+_FALSE = {"0", "false", "no", "off", ""}
+
+
+def _options(fields: dict[str, str]) -> tuple[JobOptions, str]:
+    """Job options from form fields or query parameters, each one validated by name."""
+    known = {"machine", "rate", "fit_feed", "strict"}
+    for k in fields:
+        if k not in known:
+            raise Problem(422, f"{k}: unknown option (known: {', '.join(sorted(known))})", field=k)
+    machine = fields.get("machine", "").strip()
+    if not machine:
+        raise Problem(
+            422, "machine: required (a preset or registered machine name)", field="machine"
+        )
+    out: dict[str, Any] = {}
+    if fields.get("rate", "").strip():
+        try:
+            rate = float(fields["rate"])
+        except ValueError:
+            raise Problem(422, f"rate: {fields['rate']!r} is not a number", field="rate") from None
+        if not (0 < rate <= 100_000) or rate != rate:
+            raise Problem(
+                422, "rate: must be a positive number of Hz (at most 100000)", field="rate"
+            )
+        out["rate"] = rate
+    for flag in ("fit_feed", "strict"):
+        v = fields.get(flag, "").strip().lower()
+        if v in _TRUE:
+            out[flag] = True
+        elif v not in _FALSE:
+            raise Problem(422, f"{flag}: {fields[flag]!r} is not a boolean", field=flag)
+    return JobOptions(**out), machine
+
+
+def _validate(path: Path, name: str, sync_limit: int, strict: bool) -> tuple[int, int]:
+    """Cheap checks on every program, a full interpretation of small ones (400 on error).
+
+    Returns (lines, bytes).
+    """
+    size = path.stat().st_size
+    lines = 0
+    seen_code = False
+    with open(path, "rb") as f:
+        for lines, raw in enumerate(f, 1):
+            if b"\0" in raw:
+                raise Problem(
+                    400, "binary data (NUL byte) in the program", "Invalid program", line=lines
+                )
+            if len(raw.rstrip(b"\r\n")) > 255:
+                raise Problem(
+                    400,
+                    "Command too long (over 255 characters)",
+                    "Invalid program",
+                    line=lines,
+                    column=256,
+                )
+            if not seen_code and raw.strip() not in (b"", b"%"):
+                seen_code = True
+    if not seen_code:
+        raise Problem(400, "empty program: no G-code in it", "Invalid program")
+    if size <= sync_limit:
+        try:
+            for _ in parse_file(path, strict=strict, warn=lambda w: None):
+                pass
+        except InputError as exc:
+            p = problems.from_input_error(exc, 400, "Invalid program")
+            p.extra["file"] = name
+            raise p from None
+    return lines, size
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _remove_files(settings: Settings, job_id: str) -> None:
+    (settings.programs / f"{job_id}.ngc").unlink(missing_ok=True)
+    d = result_dir(settings, job_id)
+    if d.exists():
+        for p in d.iterdir():
+            p.unlink(missing_ok=True)
+        d.rmdir()
+
+
+def _negotiate(fmt: str | None, accept: str) -> str:
+    if fmt:
+        return fmt
+    prefs = [a.split(";")[0].strip().lower() for a in accept.split(",") if a.strip()]
+    for a in prefs:
+        for kind, media in FORMATS.items():
+            if a == media or (kind == "npy" and a == "application/octet-stream"):
+                return kind
+        if a in ("*/*", "text/*", ""):
+            return "csv"
+    if not prefs:
+        return "csv"
+    raise Problem(406, "results come as text/csv, application/x-ndjson or application/x-npy")
+
+
+def _table(path: Path, columns: list[str], kind: str):
+    """Yield a stored .npy stream as CSV or NDJSON text, a block at a time."""
+    rec = np.load(path, mmap_mode="r")
+    if kind == "csv":
+        yield (",".join(["t", "line", *columns]) + "\n").encode()
+    for start in range(0, len(rec), 32768):
+        block = rec[start : start + 32768]
+        t = block["t"].tolist()
+        line = block["line"].tolist()
+        vals = np.column_stack([block[c] for c in columns])
+        if kind == "csv":
+            rows = csvtable.format_rows(vals).splitlines()
+            yield "".join(
+                f"{a!r},{b},{r}\n" for a, b, r in zip(t, line, rows, strict=True)
+            ).encode()
+        else:
+            v = vals.tolist()
+            yield "".join(
+                json.dumps({"t": a, "line": b, **dict(zip(columns, r, strict=True))}) + "\n"
+                for a, b, r in zip(t, line, v, strict=True)
+            ).encode()

@@ -1,0 +1,152 @@
+"""service's subcommands: ``serve``, ``worker`` and ``openapi``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+from postproc.errors import InputError
+
+from .settings import LOCAL_HOSTS, Settings
+
+DEFAULT_OPENAPI = Path("openapi") / "openapi.json"
+
+
+def _store_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--data",
+        default="hexapod-data",
+        metavar="DIR",
+        help="programs, results and the SQLite store (default: %(default)s)",
+    )
+    p.add_argument(
+        "--db",
+        metavar="URL",
+        help="SQLAlchemy URL, e.g. postgresql+psycopg://... (default: SQLite in --data)",
+    )
+    p.add_argument("--workers", type=int, metavar="N", help="job processes (default: one per core)")
+    p.add_argument(
+        "--lease",
+        type=float,
+        default=15.0,
+        metavar="S",
+        help="seconds without a heartbeat before a running job is re-queued",
+    )
+
+
+def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
+    kw = {}
+    if args.workers is not None:
+        if args.workers < 1:
+            raise InputError("--workers must be at least 1", "--workers")
+        kw["workers"] = args.workers
+    if args.lease <= 0:
+        raise InputError("--lease must be positive", "--lease")
+    return Settings(
+        data_dir=Path(args.data), db_url=args.db, lease_s=args.lease, api_key=api_key, **kw
+    )
+
+
+def register_serve(sub: argparse._SubParsersAction) -> None:
+    """``hexapod serve``."""
+    p = sub.add_parser("serve", help="run the job service (REST API and workers)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    _store_args(p)
+    p.add_argument("--api-key", metavar="KEY", help="require this key (or env HEXAPOD_API_KEY)")
+    p.add_argument(
+        "--no-auth",
+        action="store_true",
+        help="serve a non-local address without an API key (not advised)",
+    )
+    p.add_argument("--max-upload", type=int, default=64 << 20, metavar="BYTES")
+    p.set_defaults(func=_serve)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import uvicorn
+
+    from .app import create_app
+
+    key = args.api_key or os.environ.get("HEXAPOD_API_KEY") or None
+    if args.host not in LOCAL_HOSTS and key is None and not args.no_auth:
+        raise InputError(
+            f"serving on {args.host} needs an API key (--api-key or HEXAPOD_API_KEY), "
+            "or --no-auth to run open",
+            "--host",
+        )
+    settings = dataclasses.replace(_settings(args, key), max_upload=args.max_upload)
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
+    return 0
+
+
+def register_worker(sub: argparse._SubParsersAction) -> None:
+    """``hexapod worker``."""
+    p = sub.add_parser("worker", help="run jobs from a shared store, without the HTTP API")
+    _store_args(p)
+    p.set_defaults(func=_worker)
+
+
+def _worker(args: argparse.Namespace) -> int:
+    from .runner import Dispatcher
+    from .store import Store
+
+    settings = _settings(args)
+    settings.prepare()
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    store = Store(settings.database_url)
+    dispatcher = Dispatcher(settings, store)
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    dispatcher.start()
+    done.wait()
+    dispatcher.stop()
+    store.dispose()
+    return 0
+
+
+def openapi_document() -> dict:
+    """The OpenAPI document of the app (built without starting workers)."""
+    from .app import create_app
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return create_app(Settings(data_dir=Path(tmp)), start_workers=False).openapi()
+
+
+def register_openapi(sub: argparse._SubParsersAction) -> None:
+    """``hexapod openapi``."""
+    p = sub.add_parser("openapi", help="write the service's OpenAPI document")
+    p.add_argument(
+        "-o",
+        "--output",
+        default=str(DEFAULT_OPENAPI),
+        metavar="FILE",
+        help="default: %(default)s (- for stdout)",
+    )
+    p.set_defaults(func=_openapi)
+
+
+def _openapi(args: argparse.Namespace) -> int:
+    text = json.dumps(openapi_document(), indent=2, sort_keys=True) + "\n"
+    if args.output == "-":
+        sys.stdout.write(text)
+    else:
+        out = Path(args.output)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text, encoding="utf-8")
+    return 0

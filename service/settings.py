@@ -1,0 +1,46 @@
+"""Service settings: one object built from the command line, handed to every part."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Where data lives and how the service behaves.
+
+    ``db_url`` defaults to SQLite in ``data_dir``; a PostgreSQL URL shares one
+    store between several servers and workers. ``lease_s``: a running job whose
+    worker has not reported for this long is taken to be orphaned and re-queued.
+    """
+
+    data_dir: Path = Path("hexapod-data")
+    db_url: str | None = None
+    max_upload: int = 64 << 20
+    workers: int = field(default_factory=lambda: max(1, os.cpu_count() or 1))
+    lease_s: float = 15.0
+    api_key: str | None = None
+    sync_validate_bytes: int = 1 << 20
+    """Programs up to this size are interpreted while the request waits (errors 400)."""
+    max_attempts: int = 3
+
+    @property
+    def database_url(self) -> str:
+        return self.db_url or f"sqlite:///{(self.data_dir / 'jobs.sqlite').resolve()}"
+
+    @property
+    def programs(self) -> Path:
+        return self.data_dir / "programs"
+
+    @property
+    def results(self) -> Path:
+        return self.data_dir / "results"
+
+    def prepare(self) -> None:
+        """Create the folders."""
+        for d in (self.data_dir, self.programs, self.results):
+            d.mkdir(parents=True, exist_ok=True)

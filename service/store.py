@@ -1,0 +1,295 @@
+"""The durable job store (SQLAlchemy 2): SQLite by default, PostgreSQL by URL.
+
+Jobs move ``queued → running → succeeded | limits_violated | failed``, or to
+``cancelled``. A worker claims a job atomically (``FOR UPDATE SKIP LOCKED`` on
+PostgreSQL, a conditional UPDATE everywhere), keeps a lease alive with
+heartbeats, and a job whose lease expires goes back to the queue, so a crashed
+server never loses an accepted job. Results are files beside the store, moved
+into place before the job is marked done.
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Float,
+    Integer,
+    String,
+    Text,
+    create_engine,
+    event,
+    func,
+    select,
+    update,
+)
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+TERMINAL = ("succeeded", "limits_violated", "failed", "cancelled")
+STATUSES = ("queued", "running", *TERMINAL)
+
+
+def now() -> datetime:
+    """The current time, UTC, stored naive (SQLite keeps no zone; all times are UTC)."""
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class JobRow(Base):
+    __tablename__ = "jobs"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    status: Mapped[str] = mapped_column(String(20), index=True)
+    machine: Mapped[str] = mapped_column(String(200))
+    program_name: Mapped[str] = mapped_column(String(255))
+    program_size: Mapped[int] = mapped_column(Integer)
+    program_lines: Mapped[int] = mapped_column(Integer)
+    options: Mapped[dict] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(), index=True)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime())
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime())
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime())
+    worker: Mapped[str | None] = mapped_column(String(64))
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    cancel: Mapped[int] = mapped_column(Integer, default=0)
+    error: Mapped[dict | None] = mapped_column(JSON)
+    report: Mapped[dict | None] = mapped_column(JSON)
+
+
+class MachineRow(Base):
+    __tablename__ = "machines"
+
+    name: Mapped[str] = mapped_column(String(200), primary_key=True)
+    toml: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(DateTime())
+
+
+class Store:
+    """All access to jobs and registered machines goes through here."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.engine: Engine = create_engine(url, future=True, pool_pre_ping=True)
+        if self.engine.dialect.name == "sqlite":
+            event.listen(self.engine, "connect", _sqlite_pragmas)
+        Base.metadata.create_all(self.engine)
+        self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    @contextmanager
+    def session(self) -> Iterator[Session]:
+        with self.sessions() as s, s.begin():
+            yield s
+
+    def dispose(self) -> None:
+        self.engine.dispose()
+
+    # -- jobs -------------------------------------------------------------------
+
+    def create_job(self, **fields: Any) -> JobRow:
+        row = JobRow(
+            id=fields.pop("id", None) or uuid.uuid4().hex,
+            status="queued",
+            created_at=now(),
+            attempts=0,
+            progress=0.0,
+            cancel=0,
+            **fields,
+        )
+        with self.session() as s:
+            s.add(row)
+        return row
+
+    def get(self, job_id: str) -> JobRow | None:
+        with self.sessions() as s:
+            return s.get(JobRow, job_id)
+
+    def list(
+        self,
+        status: str | None,
+        since: datetime | None,
+        before: datetime | None,
+        limit: int,
+        offset: int,
+    ) -> tuple[list[JobRow], int]:
+        q = select(JobRow)
+        if status:
+            q = q.where(JobRow.status == status)
+        if since:
+            q = q.where(JobRow.created_at >= since)
+        if before:
+            q = q.where(JobRow.created_at < before)
+        with self.sessions() as s:
+            total = s.scalar(select(func.count()).select_from(q.subquery())) or 0
+            rows = s.scalars(q.order_by(JobRow.created_at.desc()).limit(limit).offset(offset))
+            return list(rows), total
+
+    def claim(self, worker: str) -> JobRow | None:
+        """Atomically take the oldest queued job for ``worker``."""
+        with self.session() as s:
+            q = select(JobRow.id).where(JobRow.status == "queued").order_by(JobRow.created_at)
+            job_id = s.scalar(q.limit(1).with_for_update(skip_locked=True))
+            if job_id is None:
+                return None
+            t = now()
+            res = s.execute(
+                update(JobRow)
+                .where(JobRow.id == job_id, JobRow.status == "queued")
+                .values(
+                    status="running",
+                    worker=worker,
+                    started_at=t,
+                    heartbeat_at=t,
+                    attempts=JobRow.attempts + 1,
+                    progress=0.0,
+                )
+            )
+            if res.rowcount != 1:
+                return None
+        return self.get(job_id)
+
+    def heartbeat(self, job_id: str, worker: str, progress: float) -> bool:
+        """Record progress; False when the job was cancelled or taken away."""
+        with self.session() as s:
+            res = s.execute(
+                update(JobRow)
+                .where(JobRow.id == job_id, JobRow.worker == worker, JobRow.status == "running")
+                .values(heartbeat_at=now(), progress=progress)
+            )
+            if res.rowcount != 1:
+                return False
+            return not s.scalar(select(JobRow.cancel).where(JobRow.id == job_id))
+
+    def finish(self, job_id: str, worker: str, status: str, **fields: Any) -> bool:
+        """Close a running job this worker holds."""
+        with self.session() as s:
+            res = s.execute(
+                update(JobRow)
+                .where(JobRow.id == job_id, JobRow.worker == worker, JobRow.status == "running")
+                .values(status=status, finished_at=now(), **fields)
+            )
+            return res.rowcount == 1
+
+    def cancel(self, job_id: str) -> str | None:
+        """Cancel a queued or running job; its status afterwards (None if unknown)."""
+        with self.session() as s:
+            row = s.get(JobRow, job_id, with_for_update=True)
+            if row is None:
+                return None
+            if row.status == "queued":
+                row.status, row.finished_at = "cancelled", now()
+            elif row.status == "running":
+                row.cancel = 1
+                row.status, row.finished_at = "cancelled", now()
+            return row.status
+
+    def delete(self, job_id: str) -> None:
+        with self.session() as s:
+            row = s.get(JobRow, job_id)
+            if row is not None:
+                s.delete(row)
+
+    def requeue_stale(self, lease_s: float, max_attempts: int) -> list[str]:
+        """Running jobs whose lease expired: back to the queue, or failed after retries."""
+        limit = now() - timedelta(seconds=lease_s)
+        moved = []
+        with self.session() as s:
+            rows = s.scalars(
+                select(JobRow).where(JobRow.status == "running", JobRow.heartbeat_at < limit)
+            )
+            for row in rows:
+                if row.attempts >= max_attempts:
+                    row.status, row.finished_at = "failed", now()
+                    row.error = _abandoned(row.attempts)
+                else:
+                    row.status, row.worker, row.progress = "queued", None, 0.0
+                moved.append(row.id)
+        return moved
+
+    def requeue_dead_local(self, host: str, max_attempts: int) -> list[str]:
+        """Running jobs held by a process of this host that no longer exists: re-queue now.
+
+        Worker ids are ``host:pid:random``; another host's jobs are left to their lease.
+        """
+        moved = []
+        with self.session() as s:
+            rows = s.scalars(select(JobRow).where(JobRow.status == "running"))
+            for row in rows:
+                parts = (row.worker or "").split(":")
+                if len(parts) != 3 or parts[0] != host or _pid_alive(int(parts[1])):
+                    continue
+                if row.attempts >= max_attempts:
+                    row.status, row.finished_at = "failed", now()
+                    row.error = _abandoned(row.attempts)
+                else:
+                    row.status, row.worker, row.progress = "queued", None, 0.0
+                moved.append(row.id)
+        return moved
+
+    # -- machines ---------------------------------------------------------------
+
+    def machines(self) -> list[MachineRow]:
+        with self.sessions() as s:
+            return list(s.scalars(select(MachineRow).order_by(MachineRow.name)))
+
+    def machine(self, name: str) -> MachineRow | None:
+        with self.sessions() as s:
+            return s.get(MachineRow, name)
+
+    def add_machine(self, name: str, toml: str) -> bool:
+        """Register a machine; False when the name is taken."""
+        from sqlalchemy.exc import IntegrityError
+
+        try:
+            with self.session() as s:
+                s.add(MachineRow(name=name, toml=toml, created_at=now()))
+        except IntegrityError:
+            return False
+        return True
+
+
+def _abandoned(attempts: int) -> dict:
+    return {
+        "type": "about:blank",
+        "title": "Job abandoned",
+        "status": 500,
+        "detail": f"the worker running it stopped answering ({attempts} attempts)",
+    }
+
+
+def _pid_alive(pid: int) -> bool:
+    import os
+
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _sqlite_pragmas(conn, _record) -> None:
+    """WAL with synchronous=FULL: an accepted job is on disk before the 202 goes out."""
+    cur = conn.cursor()
+    cur.execute("PRAGMA journal_mode=WAL")
+    cur.execute("PRAGMA synchronous=FULL")
+    cur.execute("PRAGMA busy_timeout=10000")
+    cur.close()
+
+
+def aware(dt: datetime | None) -> datetime | None:
+    """Timezone-aware UTC datetimes whatever the database returned (SQLite: naive UTC)."""
+    if dt is not None and dt.tzinfo is None:
+        return dt.replace(tzinfo=UTC)
+    return dt
