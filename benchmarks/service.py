@@ -1,0 +1,95 @@
+"""Job service under load: 100 concurrent submissions of a small program to a real server.
+
+Run: python benchmarks/service.py [--jobs 100] [--workers N]
+Starts `hexapod serve` on 127.0.0.1 (ephemeral port, fresh data folder), fires
+the submissions at once from 100 client tasks, and prints the accepted count,
+the p50/p99 accept latency and the jobs completed per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+PROGRAM = b"G21 G90 G0 X0 Y0 Z50\nG1 X10 F1200\nG2 X10 Y0 I-5 J0\nG1 Y10\nG0 X0 Y0\nM2\n"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def run(url: str, n: int) -> None:
+    async with httpx.AsyncClient(
+        base_url=url, timeout=120, limits=httpx.Limits(max_connections=n)
+    ) as c:
+
+        async def submit(k: int):
+            t = time.perf_counter()
+            r = await c.post(
+                f"/api/v1/jobs?machine=paper&name=b{k}.ngc",
+                content=PROGRAM,
+                headers={"Content-Type": "text/plain"},
+            )
+            return r, time.perf_counter() - t
+
+        t0 = time.perf_counter()
+        answers = await asyncio.gather(*(submit(k) for k in range(n)))
+        accepted = [r.json()["id"] for r, _ in answers if r.status_code == 202]
+        lat = sorted(dt for _, dt in answers)
+        pending = set(accepted)
+        while pending:
+            listed = (await c.get("/api/v1/jobs", params={"limit": 500})).json()["items"]
+            pending -= {
+                j["id"] for j in listed if j["status"] in ("succeeded", "limits_violated", "failed")
+            }
+            await asyncio.sleep(0.05)
+        elapsed = time.perf_counter() - t0
+    p = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1000  # noqa: E731
+    print(
+        f"accepted {len(accepted)}/{n}; accept latency p50 {p(0.50):.1f} ms, p99 {p(0.99):.1f} ms"
+    )
+    print(f"all {len(accepted)} jobs done in {elapsed:.2f} s: {len(accepted) / elapsed:.1f} jobs/s")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=None)
+    args = ap.parse_args()
+    port = free_port()
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "postproc.cli", "serve", "--port", str(port), "--data", tmp]
+        if args.workers:
+            cmd += ["--workers", str(args.workers)]
+        with Path(tmp, "server.log").open("wb") as log:
+            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+            url = f"http://127.0.0.1:{port}"
+            try:
+                for _ in range(300):
+                    try:
+                        if httpx.get(url + "/readyz", timeout=1).status_code == 200:
+                            break
+                    except httpx.HTTPError:
+                        time.sleep(0.1)
+                print(
+                    f"hexapod-post service benchmark: {args.jobs} concurrent submissions, "
+                    f"python {sys.version.split()[0]}"
+                )
+                asyncio.run(run(url, args.jobs))
+            finally:
+                proc.terminate()
+                proc.wait(15)
+
+
+if __name__ == "__main__":
+    main()
