@@ -208,11 +208,7 @@ class Store:
                 select(JobRow).where(JobRow.status == "running", JobRow.heartbeat_at < limit)
             )
             for row in rows:
-                if row.attempts >= max_attempts:
-                    row.status, row.finished_at = "failed", now()
-                    row.error = _abandoned(row.attempts)
-                else:
-                    row.status, row.worker, row.progress = "queued", None, 0.0
+                _requeue(row, max_attempts)
                 moved.append(row.id)
         return moved
 
@@ -228,11 +224,7 @@ class Store:
                 parts = (row.worker or "").split(":")
                 if len(parts) != 3 or parts[0] != host or _pid_alive(int(parts[1])):
                     continue
-                if row.attempts >= max_attempts:
-                    row.status, row.finished_at = "failed", now()
-                    row.error = _abandoned(row.attempts)
-                else:
-                    row.status, row.worker, row.progress = "queued", None, 0.0
+                _requeue(row, max_attempts)
                 moved.append(row.id)
         return moved
 
@@ -258,13 +250,18 @@ class Store:
         return True
 
 
-def _abandoned(attempts: int) -> dict:
-    return {
-        "type": "about:blank",
-        "title": "Job abandoned",
-        "status": 500,
-        "detail": f"the worker running it stopped answering ({attempts} attempts)",
-    }
+def _requeue(row: JobRow, max_attempts: int) -> None:
+    """An orphaned running job goes back to the queue, or fails after ``max_attempts``."""
+    if row.attempts >= max_attempts:
+        row.status, row.finished_at = "failed", now()
+        row.error = {
+            "type": "about:blank",
+            "title": "Job abandoned",
+            "status": 500,
+            "detail": f"the worker running it stopped answering ({row.attempts} attempts)",
+        }
+    else:
+        row.status, row.worker, row.progress = "queued", None, 0.0
 
 
 def _pid_alive(pid: int) -> bool:
