@@ -401,3 +401,27 @@ def test_postgresql_claims_are_exclusive():
     for th in threads:
         th.join()
     assert sorted(got) == sorted(ids)
+
+
+def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):
+    from datetime import timedelta
+
+    from service.store import JobRow, Store
+
+    store = Store(f"sqlite:///{tmp_path / 's.sqlite'}")
+    job = store.create_job(
+        machine="paper", program_name="p.ngc", program_size=1, program_lines=1, options={}
+    )
+    for attempt in (1, 2, 3):
+        row = store.claim(f"w{attempt}")
+        assert row.id == job.id and row.status == "running" and row.attempts == attempt
+        assert store.claim("other") is None  # nothing else queued: no double claim
+        assert store.heartbeat(job.id, f"w{attempt}", 0.5)
+        assert not store.heartbeat(job.id, "intruder", 0.6)
+        assert store.requeue_stale(60.0, 3) == []  # lease still fresh
+        with store.session() as s:  # the worker goes silent
+            s.get(JobRow, job.id).heartbeat_at -= timedelta(seconds=120)
+        assert store.requeue_stale(60.0, 3) == [job.id]
+    final = store.get(job.id)
+    assert final.status == "failed" and "stopped answering (3 attempts)" in final.error["detail"]
+    assert not store.finish(job.id, "w3", "succeeded")  # a late worker cannot revive it
