@@ -1,0 +1,1 @@
+"""hexapod-post hardware-in-the-loop simulation: the legs' actuators (work in progress)."""
