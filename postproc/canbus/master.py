@@ -1,0 +1,349 @@
+"""The CANopen master: brings six CiA 402 drives up and streams leg setpoints to them.
+
+``canopen`` does NMT, SDO and EMCY; the cyclic part is ours (canopen's
+``BaseNode402`` sends no synchronous RPDO by itself): per cycle one SYNC, then
+each node's RPDO1 with controlword and target position. Every TPDO1 is watched
+(fault and following-error bits, missing answers), so are heartbeats and EMCY;
+on any fault the master quick-stops every drive and stops with the reason.
+Targets are checked against the stroke before they are encoded: no frame
+outside the machine's limits ever leaves it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import canopen
+import numpy as np
+from canopen.sdo import SdoAbortedError, SdoCommunicationError
+from numpy.typing import NDArray
+
+from ..machine import Machine
+from . import protocol as p
+
+
+class StreamError(Exception):
+    """The stream was stopped: a drive fault, a lost drive, or a bad setpoint."""
+
+    def __init__(self, message: str, node: int | None = None, cycle: int | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.node = node
+        self.cycle = cycle
+
+    def __str__(self) -> str:
+        where = f"node {self.node}: " if self.node is not None else ""
+        when = f" (cycle {self.cycle})" if self.cycle is not None else ""
+        return f"{where}{self.message}{when}"
+
+
+@dataclass
+class MasterConfig:
+    """How the master drives the bus."""
+
+    node_ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
+    heartbeat_ms: int = 50
+    """Heartbeat the drives are told to produce (0x1017); 3 missed periods is a loss."""
+    following_window_mm: float = 20.0
+    lockstep: bool = False
+    """Wait for every drive's answer each cycle instead of keeping wall-clock time
+    (simulation and tests: deterministic and as fast as the drives answer)."""
+    answer_timeout_s: float = 2.0
+    missing_cycles: int = 3
+    missing_s: float = 0.05
+    """A drive is lost after missing_cycles cycles, and no less than missing_s, without an answer."""
+    late_fraction: float = 0.2
+    """A cycle is late when its SYNC leaves this fraction of a period after its time."""
+
+
+@dataclass
+class CycleStats:
+    """What the cycle clock did."""
+
+    period_s: float
+    cycles: int = 0
+    late_cycles: int = 0
+    offsets_s: list[float] = field(default_factory=list)
+
+    @property
+    def jitter_p99_ms(self) -> float:
+        if not self.offsets_s:
+            return 0.0
+        return float(np.percentile(np.abs(self.offsets_s), 99) * 1000.0)
+
+    @property
+    def on_time_share(self) -> float:
+        return 1.0 - self.late_cycles / self.cycles if self.cycles else 1.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "cycles": self.cycles,
+            "late_cycles": self.late_cycles,
+            "on_time_share": self.on_time_share,
+            "jitter_p99_ms": self.jitter_p99_ms,
+            "period_ms": self.period_s * 1000.0,
+        }
+
+
+class Setpoints:
+    """Leg lengths (mm) to target counts, refusing anything outside the stroke."""
+
+    def __init__(self, machine: Machine) -> None:
+        self.retracted = machine.retracted
+        self.max_counts = p.mm_to_counts(machine.stroke)
+
+    def encode(self, lengths: NDArray[np.float64]) -> NDArray[np.int64]:
+        """Counts (n, 6) for lengths (n, 6); StreamError if any is outside 0..stroke."""
+        lengths = np.asarray(lengths, dtype=np.float64)
+        ext = lengths - self.retracted
+        half = 0.5 / p.COUNTS_PER_MM
+        inside = (ext >= -half) & (ext < self.max_counts / p.COUNTS_PER_MM + half)  # NaN: False
+        counts = np.rint(np.where(inside, ext, 0.0) * p.COUNTS_PER_MM).astype(np.int64)
+        bad = ~inside | (counts < 0) | (counts > self.max_counts)
+        if bad.any():
+            k, leg = np.argwhere(bad)[0]
+            raise StreamError(
+                f"setpoint {lengths[k, leg]:.4f} mm for leg {leg + 1} is outside the stroke "
+                f"{self.retracted:g}..{self.retracted + self.max_counts / p.COUNTS_PER_MM:g} mm"
+            )
+        return counts
+
+
+class Master:
+    """One bus, six drives. Use as a context manager; :meth:`stream` runs a job."""
+
+    def __init__(
+        self,
+        bus,
+        machine: Machine,
+        config: MasterConfig | None = None,
+        cycle_s: float | None = None,
+    ) -> None:
+        self.machine = machine
+        self.cfg = config or MasterConfig()
+        self.cycle_s = cycle_s or machine.cycle_s
+        self.setpoints = Setpoints(machine)
+        self.network = canopen.Network(bus)
+        self.network.notifier = None
+        self.ids = self.cfg.node_ids
+        self.nodes: dict[int, canopen.RemoteNode] = {}
+        self.cond = threading.Condition()
+        self.tpdo: dict[int, tuple[int, int, int]] = {}  # node -> (cycle, statusword, counts)
+        self.heartbeat: dict[int, float] = {}
+        self.emcy: list[tuple[int, int]] = []
+        self.cycle = -1
+        self.recorded: list[list[int]] = []
+        self._missing = max(self.cfg.missing_cycles, round(self.cfg.missing_s / self.cycle_s))
+        self.record = False
+        self.start: NDArray | None = None
+
+    def __enter__(self) -> Master:
+        import can
+
+        self.network.notifier = can.Notifier(self.network.bus, self.network.listeners, 0.1)
+        eds = str(p.eds_path())
+        for nid in self.ids:
+            node = canopen.RemoteNode(nid, eds)
+            self.network.add_node(node)
+            self.nodes[nid] = node
+            self.network.subscribe(p.TPDO1_BASE + nid, self._on_tpdo)
+            self.network.subscribe(p.HEARTBEAT_BASE + nid, self._on_heartbeat)
+            self.network.subscribe(p.EMCY_BASE + nid, self._on_emcy)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.network.notifier is not None:
+            self.network.notifier.stop()
+        self.network.notifier = None
+
+    # -- listeners (the notifier's thread) --------------------------------------
+
+    def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        nid = can_id - p.TPDO1_BASE
+        try:
+            word, counts = p.unpack_pdo(data)
+        except ValueError:
+            return
+        with self.cond:
+            self.tpdo[nid] = (self.cycle, word, counts)
+            self.cond.notify_all()
+
+    def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        with self.cond:
+            self.heartbeat[can_id - p.HEARTBEAT_BASE] = time.monotonic()
+
+    def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if len(data) >= 2:
+            code = int.from_bytes(data[:2], "little")
+            if code:
+                with self.cond:
+                    self.emcy.append((can_id - p.EMCY_BASE, code))
+                    self.cond.notify_all()
+
+    # -- bring-up ---------------------------------------------------------------
+
+    def bring_up(self) -> NDArray[np.float64]:
+        """NMT, SDO configuration and the CiA 402 sequence to OPERATION ENABLED.
+
+        Returns the drives' actual lengths (mm).
+        """
+        net = self.network
+        net.nmt.send_command(0x80)  # all nodes: enter PRE-OPERATIONAL
+        time.sleep(0.05)
+        limits = (0, self.setpoints.max_counts)
+        for nid, node in self.nodes.items():
+            try:
+                sdo = node.sdo
+                sdo[0x1017].raw = self.cfg.heartbeat_ms
+                sdo[0x6060].raw = p.MODE_CSP
+                sdo[0x6065].raw = p.mm_to_counts(self.cfg.following_window_mm)
+                sdo[0x607D][1].raw = limits[0]
+                sdo[0x607D][2].raw = limits[1]
+                if p.State.of(sdo[0x6041].raw) in (p.State.FAULT, p.State.FAULT_REACTION_ACTIVE):
+                    sdo[0x6040].raw = p.CW_DISABLE_VOLTAGE
+                    sdo[0x6040].raw = p.CW_FAULT_RESET
+                sdo[0x6040].raw = p.CW_DISABLE_VOLTAGE  # from wherever it was (e.g. quick stop)
+                for cw, want in (
+                    (p.CW_SHUTDOWN, p.State.READY_TO_SWITCH_ON),
+                    (p.CW_SWITCH_ON, p.State.SWITCHED_ON),
+                    (p.CW_ENABLE_OPERATION, p.State.OPERATION_ENABLED),
+                ):
+                    sdo[0x6040].raw = cw
+                    got = p.State.of(sdo[0x6041].raw)
+                    if got != want:
+                        raise StreamError(f"drive went to {got.name}, not {want.name}", nid)
+                if sdo[0x6061].raw != p.MODE_CSP:
+                    raise StreamError("drive does not report cyclic synchronous position mode", nid)
+            except (SdoAbortedError, SdoCommunicationError) as exc:
+                raise StreamError(f"SDO failed: {exc}", nid) from None
+        net.nmt.state = "OPERATIONAL"  # NMT start, all nodes
+        deadline = time.monotonic() + 1.0
+        for nid in self.ids:
+            while time.monotonic() < deadline and nid not in self.heartbeat:
+                time.sleep(0.005)
+        counts = [self.nodes[nid].sdo[0x6064].raw for nid in self.ids]
+        self.start = self.setpoints.retracted + np.array(counts, dtype=np.float64) / p.COUNTS_PER_MM
+        return self.start
+
+    # -- streaming ------------------------------------------------------------------
+
+    def stream(self, blocks: Iterable[NDArray[np.float64]], record: bool = False) -> CycleStats:
+        """Stream blocks of leg lengths (n, 6), one row per cycle; returns the clock stats.
+
+        With ``record`` the actual lengths answered at every SYNC are kept, to be
+        taken with :meth:`take_actual` (the caller may take them between blocks).
+        """
+        stats = CycleStats(self.cycle_s)
+        self.record = record
+        rows = self._rows(blocks)
+        try:
+            first = next(rows)
+        except StopIteration:
+            return stats
+        if self.start is not None:
+            gap = np.abs(self.setpoints.retracted + first / p.COUNTS_PER_MM - self.start).max()
+            if gap > self.cfg.following_window_mm / 2:
+                raise StreamError(
+                    f"the bed is {gap:.3f} mm (leg length) from the program's first pose; "
+                    "bring it there before streaming"
+                )
+        self._send_targets(p.CW_ENABLE_OPERATION, first)
+        t0 = time.perf_counter()
+        k = 0
+        for nxt in rows:
+            self._cycle(k, t0, stats)
+            self._send_targets(p.CW_ENABLE_OPERATION, nxt)
+            k += 1
+        self._cycle(k, t0, stats)
+        return stats
+
+    def _rows(self, blocks: Iterable[NDArray[np.float64]]) -> Iterator[NDArray[np.int64]]:
+        for block in blocks:
+            yield from self.setpoints.encode(block)
+
+    def _send_targets(self, cw: int, counts: NDArray[np.int64]) -> None:
+        send = self.network.send_message
+        for nid, c in zip(self.ids, counts.tolist(), strict=True):
+            send(p.RPDO1_BASE + nid, p.pack_rpdo(cw, c))
+
+    def _cycle(self, k: int, t0: float, stats: CycleStats) -> None:
+        due = t0 + k * self.cycle_s
+        if not self.cfg.lockstep:
+            wait = due - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+        now = time.perf_counter()
+        with self.cond:
+            self.cycle = k
+        self.network.send_message(p.SYNC_ID, b"")
+        stats.cycles += 1
+        offset = now - due
+        if not self.cfg.lockstep:
+            stats.offsets_s.append(offset)
+            if offset > self.cfg.late_fraction * self.cycle_s:
+                stats.late_cycles += 1
+        self._watch(k)
+
+    def _watch(self, k: int) -> None:
+        """Check every drive's latest answer, heartbeat and EMCY; quick-stop on a fault."""
+        limit = self.cfg.answer_timeout_s if self.cfg.lockstep else 0.0
+        deadline = time.monotonic() + limit
+        with self.cond:
+            while (
+                self.cfg.lockstep
+                and not self.emcy
+                and any(self.tpdo.get(nid, (-1,))[0] != k for nid in self.ids)
+            ):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self.cond.wait(left)
+            emcy = list(self.emcy)
+            answers = dict(self.tpdo)
+            beats = dict(self.heartbeat)
+        problem = None
+        if emcy:
+            nid, code = emcy[0]
+            problem = StreamError(f"EMCY 0x{code:04X} ({_emcy_name(code)})", nid, k)
+        now = time.monotonic()
+        for nid in self.ids:
+            if problem:
+                break
+            cycle, word, _ = answers.get(nid, (-1, 0, 0))  # -1: none since the stream began
+            if k - cycle > (0 if self.cfg.lockstep else self._missing):
+                problem = StreamError("no TPDO1 answer", nid, k)
+            elif word & p.SW_FAULT:
+                problem = StreamError(f"drive in {p.State.of(word).name}", nid, k)
+            elif word & p.SW_FOLLOWING_ERROR:
+                problem = StreamError("following error beyond the window", nid, k)
+            elif now - beats.get(nid, now) > 3 * self.cfg.heartbeat_ms / 1000.0:
+                problem = StreamError("heartbeat lost", nid, k)
+        if problem is not None:
+            self.quick_stop()
+            raise problem
+        if self.record:
+            self.recorded.append([answers[nid][2] for nid in self.ids])
+
+    def quick_stop(self) -> None:
+        """Quick stop every drive (controlword 0x0002), holding the last target."""
+        for nid in self.ids:
+            last = self.tpdo.get(nid, (0, 0, 0))[2]
+            self.network.send_message(p.RPDO1_BASE + nid, p.pack_rpdo(p.CW_QUICK_STOP, last))
+
+    def take_actual(self) -> NDArray[np.float64]:
+        """The actual lengths (mm) recorded since the last call, one row per cycle."""
+        rows, self.recorded = self.recorded, []
+        counts = np.array(rows, dtype=np.float64).reshape(-1, 6)
+        return self.setpoints.retracted + counts / p.COUNTS_PER_MM
+
+
+def _emcy_name(code: int) -> str:
+    return {
+        p.EMCY_FOLLOWING_ERROR: "following error",
+        p.EMCY_REFERENCE_LIMIT: "target outside the software position limits",
+        p.EMCY_HEARTBEAT: "heartbeat error",
+    }.get(code, "drive error")

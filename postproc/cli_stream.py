@@ -1,0 +1,127 @@
+"""``hexapod stream``: a job's leg setpoints to six CiA 402 drives on a CAN bus."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import machine as machine_mod
+from .canbus import bus as canbus
+from .canbus.master import Master, MasterConfig, StreamError
+from .errors import InputError
+from .pipeline import Job, Options
+
+
+def add_master_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of the CANopen master (shared with ``hexapod hil``)."""
+    p.add_argument("--machine", "-m", default="paper", help="preset or machine file")
+    p.add_argument("--rate", type=float, metavar="HZ", help="cycle rate (default: the machine's)")
+    p.add_argument(
+        "--nodes",
+        default="1,2,3,4,5,6",
+        metavar="IDS",
+        help="node ids of legs 1..6 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--following-window",
+        type=float,
+        default=20.0,
+        metavar="MM",
+        help="drives' following-error window (0x6065), mm (default: %(default)s)",
+    )
+    p.add_argument(
+        "--heartbeat",
+        type=int,
+        default=50,
+        metavar="MS",
+        help="heartbeat period the drives are told to produce (default: %(default)s)",
+    )
+    canbus.add_arguments(p)
+
+
+def register_stream(sub: argparse._SubParsersAction) -> None:
+    """Adds ``hexapod stream``."""
+    p = sub.add_parser(
+        "stream",
+        help="post-process a program and stream its setpoints to the drives (CiA 402 CSP)",
+        description="Run the post-processing pipeline, refuse a program that violates the "
+        "machine's limits, bring the six drives to OPERATION ENABLED and stream one SYNC "
+        "and six RPDOs per cycle, watching every answer; stop safely on any fault.",
+    )
+    p.add_argument("program", metavar="PROGRAM")
+    add_master_arguments(p)
+    p.set_defaults(func=_stream)
+
+
+def node_ids(text: str) -> tuple[int, ...]:
+    try:
+        ids = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise InputError("--nodes: six comma-separated integers", "--nodes") from None
+    if len(ids) != 6 or len(set(ids)) != 6 or not all(1 <= i <= 127 for i in ids):
+        raise InputError("--nodes: six distinct node ids in 1..127", "--nodes")
+    return ids
+
+
+def master_config(args: argparse.Namespace, lockstep: bool = False) -> MasterConfig:
+    if args.following_window <= 0:
+        raise InputError("--following-window must be positive", "--following-window")
+    if not 1 <= args.heartbeat <= 60000:
+        raise InputError("--heartbeat must be 1..60000 ms", "--heartbeat")
+    return MasterConfig(
+        node_ids=node_ids(args.nodes),
+        heartbeat_ms=args.heartbeat,
+        following_window_mm=args.following_window,
+        lockstep=lockstep,
+    )
+
+
+def checked_job(args: argparse.Namespace, program: str) -> tuple[Job, machine_mod.Machine]:
+    """The job, after a full pass that found no violation (else InputError-like refusal)."""
+    m = machine_mod.load(args.machine)
+    if args.rate is not None and not (0 < args.rate <= 10_000):
+        raise InputError("--rate must be 0..10000 Hz", "--rate")
+    opts = Options(rate_hz=args.rate)
+    check = Job(program, m, opts)
+    for _ in check.frames():
+        pass
+    report = check.report()
+    if not report["fits"]:
+        v = report["violations"]
+        lines = "; ".join(
+            f"line {s['line']}: leg {s['leg']} {s['quantity']} {s['worst']:.4g} "
+            f"(limit {s['limit']:g})"
+            for s in v[:5]
+        )
+        raise Refused(f"{program}: refused: {len(v)} limit violations ({lines})")
+    return Job(program, m, opts), m
+
+
+class Refused(Exception):
+    """The program does not fit the machine: nothing is streamed."""
+
+
+def _stream(args: argparse.Namespace) -> int:
+    try:
+        job, m = checked_job(args, args.program)
+    except Refused as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    bus = canbus.open_bus(canbus.config(args))
+    try:
+        with Master(bus, m, master_config(args), cycle_s=job.dt) as master:
+            start = master.bring_up()
+            stats = master.stream(frame.lengths for frame in job.frames())
+            del start
+    except StreamError as exc:
+        print(f"hexapod stream: stopped: {exc}; all drives quick-stopped", file=sys.stderr)
+        return 1
+    finally:
+        bus.shutdown()
+    s = stats.as_dict()
+    print(
+        f"{args.program}: streamed {s['cycles']:,} cycles at {1000 / s['period_ms']:g} Hz; "
+        f"late {s['late_cycles']} ({100 * (1 - s['on_time_share']):.2f} %), "
+        f"jitter p99 {s['jitter_p99_ms']:.3f} ms"
+    )
+    return 0
