@@ -352,3 +352,16 @@ def test_socketcan_vcan0_roundtrip():
 def test_counts_unit():
     assert p.mm_to_counts(52.4632888) == 52463 and p.counts_to_mm(52463) == 52.463
     assert math.isclose(p.counts_to_mm(p.mm_to_counts(0.0014)), 0.001)
+
+
+def test_stream_refuses_a_program_that_does_not_fit(tmp_path):
+    prog = tmp_path / "deep.ngc"
+    prog.write_text("G0 Z50\nG1 Z160 F600\nM2\n")
+    run = subprocess.run(
+        [sys.executable, "-m", "postproc.cli", "stream", str(prog)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 1
+    assert "refused" in run.stderr and "line 2" in run.stderr and "length" in run.stderr

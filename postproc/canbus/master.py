@@ -55,7 +55,7 @@ class MasterConfig:
     answer_timeout_s: float = 2.0
     missing_cycles: int = 3
     missing_s: float = 0.05
-    """A drive is lost after missing_cycles cycles, and no less than missing_s, without an answer."""
+    """A drive is lost after missing_cycles cycles (and at least missing_s) without answering."""
     late_fraction: float = 0.2
     """A cycle is late when its SYNC leaves this fraction of a period after its time."""
 

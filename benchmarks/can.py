@@ -1,0 +1,79 @@
+"""Six simulated drives and the master on the virtual bus, in real time.
+
+Run: python benchmarks/can.py [--seconds 60] [--rates 250,1000]
+For each rate: on-time share of cycles (SYNC within 20 % of a period of its
+time), p99 of the SYNC timing error, CPU use of the process (master, drives and
+the virtual bus share it), and frames per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import sys
+import time
+import uuid
+
+# this file is named like python-can's package: keep its own folder off the import path
+_here = os.path.dirname(os.path.abspath(__file__))
+sys.path = [p for p in sys.path if os.path.abspath(p or ".") != _here]
+
+import can  # noqa: E402
+import canopen  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hil_sim.drive import DriveBank  # noqa: E402
+from postproc import kinematics as kin  # noqa: E402
+from postproc import machine as machine_mod  # noqa: E402
+from postproc.canbus.master import Master, MasterConfig  # noqa: E402
+
+
+def cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def run(rate: float, seconds: float) -> None:
+    m = machine_mod.load("paper")
+    home = kin.inverse(m, m.home)[0]
+    ch = f"bench-{uuid.uuid4().hex[:6]}"
+    sim_bus = can.Bus(interface="virtual", channel=ch)
+    net = canopen.Network(sim_bus)
+    net.notifier = can.Notifier(sim_bus, net.listeners, 0.05)
+    bank = DriveBank(net, m, cycle_s=1.0 / rate, start_mm=home - m.retracted)
+    bank.boot()
+    bus = can.Bus(interface="virtual", channel=ch)
+    n = int(rate * seconds)
+    t = np.arange(n) / rate
+    targets = home + 2.0 * np.sin(2 * np.pi * 0.5 * t)[:, None] * np.ones(6)
+    with Master(bus, m, MasterConfig(), cycle_s=1.0 / rate) as master:
+        master.bring_up()
+        c0, w0 = cpu(), time.perf_counter()
+        stats = master.stream(targets[k : k + 4096] for k in range(0, n, 4096))
+        wall, used = time.perf_counter() - w0, cpu() - c0
+    for node in bank.nodes.values():
+        node.nmt.stop_heartbeat()
+    net.notifier.stop()
+    sim_bus.shutdown()
+    bus.shutdown()
+    frames = stats.cycles * 13 / wall
+    print(
+        f"{rate:6.0f} Hz, {seconds:g} s: {stats.cycles:,} cycles, on time "
+        f"{100 * stats.on_time_share:.2f} %, jitter p99 {stats.jitter_p99_ms:.3f} ms, "
+        f"CPU {100 * used / wall:.0f} % of one core, {frames:,.0f} frames/s"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--rates", default="250,1000")
+    args = ap.parse_args()
+    print(f"hexapod-post CAN benchmark (virtual bus), python {sys.version.split()[0]}")
+    for rate in (float(r) for r in args.rates.split(",")):
+        run(rate, args.seconds)
+
+
+if __name__ == "__main__":
+    main()
