@@ -36,6 +36,13 @@ def add_master_arguments(p: argparse.ArgumentParser) -> None:
         metavar="MS",
         help="heartbeat period the drives are told to produce (default: %(default)s)",
     )
+    p.add_argument(
+        "--sync",
+        choices=("loop", "periodic"),
+        default="loop",
+        help="SYNC from the streaming loop, or from python-can's send_periodic "
+        "(the kernel's BCM on SocketCAN) (default: %(default)s)",
+    )
     canbus.add_arguments(p)
 
 
@@ -73,6 +80,7 @@ def master_config(args: argparse.Namespace, lockstep: bool = False) -> MasterCon
         heartbeat_ms=args.heartbeat,
         following_window_mm=args.following_window,
         lockstep=lockstep,
+        periodic_sync=args.sync == "periodic",
     )
 
 
@@ -107,7 +115,10 @@ def _stream(args: argparse.Namespace) -> int:
     except Refused as exc:
         print(exc, file=sys.stderr)
         return 1
-    bus = canbus.open_bus(canbus.config(args))
+    cfg = canbus.config(args)
+    if args.sync == "periodic" and cfg["interface"] == "virtual":
+        cfg["receive_own_messages"] = True  # to hear the periodic SYNC it sends itself
+    bus = canbus.open_bus(cfg)
     try:
         with Master(bus, m, master_config(args), cycle_s=job.dt) as master:
             start = master.bring_up()

@@ -365,3 +365,29 @@ def test_stream_refuses_a_program_that_does_not_fit(tmp_path):
     )
     assert run.returncode == 1
     assert "refused" in run.stderr and "line 2" in run.stderr and "length" in run.stderr
+
+
+def test_periodic_sync_from_send_periodic():
+    ch = f"t-{uuid.uuid4().hex[:8]}"
+    sim_bus = can.Bus(interface="virtual", channel=ch)
+    net = canopen.Network(sim_bus)
+    net.notifier = can.Notifier(sim_bus, net.listeners, 0.05)
+    bank = DriveBank(net, M, start_mm=HOME - M.retracted)
+    bank.boot()
+    bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=True)
+    try:
+        targets = HOME + np.linspace(0, 1, 100)[:, None] * np.ones(6)
+        with Master(bus, M, MasterConfig(periodic_sync=True)) as master:
+            master.bring_up()
+            stats = master.stream([targets], record=True)
+            actual = master.take_actual()
+        assert stats.cycles == 100 and bank.syncs >= 100
+        assert actual.shape == (100, 6) and np.all(np.diff(actual[:, 0]) >= 0)
+        gaps = np.diff(master.sync_times)
+        assert abs(float(np.median(gaps)) - M.cycle_s) < 0.002
+    finally:
+        for node in bank.nodes.values():
+            node.nmt.stop_heartbeat()
+        net.notifier.stop()
+        sim_bus.shutdown()
+        bus.shutdown()

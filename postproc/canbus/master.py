@@ -11,6 +11,7 @@ outside the machine's limits ever leaves it.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Iterable, Iterator
@@ -54,8 +55,11 @@ class MasterConfig:
     (simulation and tests: deterministic and as fast as the drives answer)."""
     answer_timeout_s: float = 2.0
     missing_cycles: int = 3
-    missing_s: float = 0.05
-    """A drive is lost after missing_cycles cycles (and at least missing_s) without answering."""
+    """A drive that has not answered for this many cycles, and for four heartbeat periods
+    (so that a dead drive is reported as its heartbeat lost), is lost."""
+    periodic_sync: bool = False
+    """SYNC from python-can's send_periodic (the kernel's BCM on SocketCAN); the master
+    follows each SYNC it sees instead of keeping time itself."""
     late_fraction: float = 0.2
     """A cycle is late when its SYNC leaves this fraction of a period after its time."""
 
@@ -137,7 +141,11 @@ class Master:
         self.emcy: list[tuple[int, int]] = []
         self.cycle = -1
         self.recorded: list[list[int]] = []
-        self._missing = max(self.cfg.missing_cycles, round(self.cfg.missing_s / self.cycle_s))
+        self._missing = max(
+            self.cfg.missing_cycles, math.ceil(4 * self.cfg.heartbeat_ms / 1000.0 / self.cycle_s)
+        )
+        self.syncs = 0
+        self.sync_times: list[float] = []
         self.record = False
         self.start: NDArray | None = None
 
@@ -153,6 +161,7 @@ class Master:
             self.network.subscribe(p.TPDO1_BASE + nid, self._on_tpdo)
             self.network.subscribe(p.HEARTBEAT_BASE + nid, self._on_heartbeat)
             self.network.subscribe(p.EMCY_BASE + nid, self._on_emcy)
+        self.network.subscribe(p.SYNC_ID, self._on_sync)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -170,6 +179,16 @@ class Master:
             return
         with self.cond:
             self.tpdo[nid] = (self.cycle, word, counts)
+            self.cond.notify_all()
+
+    def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """A SYNC seen on the bus (only heard when periodic: the BCM's, or our own echo)."""
+        if not self.cfg.periodic_sync:
+            return
+        with self.cond:
+            self.cycle = self.syncs
+            self.syncs += 1
+            self.sync_times.append(time.perf_counter())
             self.cond.notify_all()
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -252,13 +271,25 @@ class Master:
                     "bring it there before streaming"
                 )
         self._send_targets(p.CW_ENABLE_OPERATION, first)
+        task = None
+        if self.cfg.periodic_sync:
+            import can
+
+            with self.cond:
+                self.syncs, self.sync_times = 0, []
+            sync = can.Message(arbitration_id=p.SYNC_ID, is_extended_id=False, data=b"")
+            task = self.network.bus.send_periodic(sync, self.cycle_s)
         t0 = time.perf_counter()
         k = 0
-        for nxt in rows:
+        try:
+            for nxt in rows:
+                self._cycle(k, t0, stats)
+                self._send_targets(p.CW_ENABLE_OPERATION, nxt)
+                k += 1
             self._cycle(k, t0, stats)
-            self._send_targets(p.CW_ENABLE_OPERATION, nxt)
-            k += 1
-        self._cycle(k, t0, stats)
+        finally:
+            if task is not None:
+                task.stop()
         return stats
 
     def _rows(self, blocks: Iterable[NDArray[np.float64]]) -> Iterator[NDArray[np.int64]]:
@@ -271,17 +302,25 @@ class Master:
             send(p.RPDO1_BASE + nid, p.pack_rpdo(cw, c))
 
     def _cycle(self, k: int, t0: float, stats: CycleStats) -> None:
-        due = t0 + k * self.cycle_s
-        if not self.cfg.lockstep:
-            wait = due - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
-        now = time.perf_counter()
-        with self.cond:
-            self.cycle = k
-        self.network.send_message(p.SYNC_ID, b"")
+        """Cycle k: SYNC (sent now, or awaited from the periodic sender), then the checks."""
+        if self.cfg.periodic_sync:
+            with self.cond:
+                ok = self.cond.wait_for(lambda: self.syncs > k, timeout=10 * self.cycle_s + 1.0)
+                times = self.sync_times
+            if not ok:
+                raise StreamError("the periodic SYNC stopped", cycle=k)
+            offset = times[k] - (times[0] + k * self.cycle_s)
+        else:
+            due = t0 + k * self.cycle_s
+            if not self.cfg.lockstep:
+                wait = due - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+            offset = time.perf_counter() - due
+            with self.cond:
+                self.cycle = k
+            self.network.send_message(p.SYNC_ID, b"")
         stats.cycles += 1
-        offset = now - due
         if not self.cfg.lockstep:
             stats.offsets_s.append(offset)
             if offset > self.cfg.late_fraction * self.cycle_s:
@@ -314,14 +353,15 @@ class Master:
             if problem:
                 break
             cycle, word, _ = answers.get(nid, (-1, 0, 0))  # -1: none since the stream began
-            if k - cycle > (0 if self.cfg.lockstep else self._missing):
-                problem = StreamError("no TPDO1 answer", nid, k)
+            silent = now - beats.get(nid, now)
+            if silent > 3 * self.cfg.heartbeat_ms / 1000.0:
+                problem = StreamError(f"heartbeat lost (none for {1000 * silent:.0f} ms)", nid, k)
+            elif k - cycle > (0 if self.cfg.lockstep else self._missing):
+                problem = StreamError(f"no TPDO1 answer for {k - cycle} cycles", nid, k)
             elif word & p.SW_FAULT:
                 problem = StreamError(f"drive in {p.State.of(word).name}", nid, k)
             elif word & p.SW_FOLLOWING_ERROR:
                 problem = StreamError("following error beyond the window", nid, k)
-            elif now - beats.get(nid, now) > 3 * self.cfg.heartbeat_ms / 1000.0:
-                problem = StreamError("heartbeat lost", nid, k)
         if problem is not None:
             self.quick_stop()
             raise problem
