@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+from pathlib import Path
 
 from . import machine as machine_mod
 from .canbus import bus as canbus
 from .canbus.master import Master, MasterConfig, StreamError
 from .errors import InputError
 from .pipeline import Job, Options
+from .tracking import Tracker, stream_tracked
 
 
 def add_master_arguments(p: argparse.ArgumentParser) -> None:
@@ -56,6 +59,11 @@ def register_stream(sub: argparse._SubParsersAction) -> None:
         "and six RPDOs per cycle, watching every answer; stop safely on any fault.",
     )
     p.add_argument("program", metavar="PROGRAM")
+    p.add_argument(
+        "--report",
+        metavar="FILE.json",
+        help="cycle statistics and the tracking error of the drives' answers",
+    )
     add_master_arguments(p)
     p.set_defaults(func=_stream)
 
@@ -119,16 +127,31 @@ def _stream(args: argparse.Namespace) -> int:
     if args.sync == "periodic" and cfg["interface"] == "virtual":
         cfg["receive_own_messages"] = True  # to hear the periodic SYNC it sends itself
     bus = canbus.open_bus(cfg)
+    tracker = Tracker(m) if args.report else None
+    error = stats = None
     try:
         with Master(bus, m, master_config(args), cycle_s=job.dt) as master:
-            start = master.bring_up()
-            stats = master.stream(frame.lengths for frame in job.frames())
-            del start
+            master.bring_up()
+            if tracker is not None:
+                stats = stream_tracked(master, job.frames(), tracker)
+            else:
+                stats = master.stream(frame.lengths for frame in job.frames())
     except StreamError as exc:
-        print(f"hexapod stream: stopped: {exc}; all drives quick-stopped", file=sys.stderr)
-        return 1
+        error = exc
     finally:
         bus.shutdown()
+    if args.report:
+        result = {
+            "program": args.program,
+            "machine": m.name,
+            "stopped": str(error) if error else None,
+        }
+        result.update(stats.as_dict() if stats else {})
+        result.update(tracker.report())
+        Path(args.report).write_text(json.dumps(result, indent=2) + "\n")
+    if error is not None:
+        print(f"hexapod stream: stopped: {error}; all drives quick-stopped", file=sys.stderr)
+        return 1
     s = stats.as_dict()
     print(
         f"{args.program}: streamed {s['cycles']:,} cycles at {1000 / s['period_ms']:g} Hz; "

@@ -146,6 +146,7 @@ class Master:
         )
         self.syncs = 0
         self.sync_times: list[float] = []
+        self._start_counts = [0] * len(self.ids)
         self.record = False
         self.start: NDArray | None = None
 
@@ -245,6 +246,7 @@ class Master:
             while time.monotonic() < deadline and nid not in self.heartbeat:
                 time.sleep(0.005)
         counts = [self.nodes[nid].sdo[0x6064].raw for nid in self.ids]
+        self._start_counts = counts
         self.start = self.setpoints.retracted + np.array(counts, dtype=np.float64) / p.COUNTS_PER_MM
         return self.start
 
@@ -365,8 +367,11 @@ class Master:
         if problem is not None:
             self.quick_stop()
             raise problem
-        if self.record:
-            self.recorded.append([answers[nid][2] for nid in self.ids])
+        if self.record:  # the latest answer (in real time it may be the last cycle's)
+            start = self._start_counts
+            self.recorded.append(
+                [answers.get(nid, (0, 0, start[i]))[2] for i, nid in enumerate(self.ids)]
+            )
 
     def quick_stop(self) -> None:
         """Quick stop every drive (controlword 0x0002), holding the last target."""
