@@ -61,7 +61,9 @@ class MasterConfig:
     """SYNC from python-can's send_periodic (the kernel's BCM on SocketCAN); the master
     follows each SYNC it sees instead of keeping time itself."""
     late_fraction: float = 0.2
-    """A cycle is late when its SYNC leaves this fraction of a period after its time."""
+    """A cycle is late when its SYNC leaves this fraction of a period after its time
+    (master's own SYNC), or when its setpoints leave with less than this fraction of a
+    period to go before the next SYNC (periodic SYNC: its timing is the BCM's)."""
 
 
 @dataclass
@@ -189,7 +191,7 @@ class Master:
         with self.cond:
             self.cycle = self.syncs
             self.syncs += 1
-            self.sync_times.append(time.perf_counter())
+            self.sync_times.append(timestamp or time.time())  # the frame's bus time
             self.cond.notify_all()
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
@@ -287,6 +289,8 @@ class Master:
             for nxt in rows:
                 self._cycle(k, t0, stats)
                 self._send_targets(p.CW_ENABLE_OPERATION, nxt)
+                if self.cfg.periodic_sync:
+                    self._score_response(k, stats)
                 k += 1
             self._cycle(k, t0, stats)
         finally:
@@ -311,23 +315,33 @@ class Master:
                 times = self.sync_times
             if not ok:
                 raise StreamError("the periodic SYNC stopped", cycle=k)
-            offset = times[k] - (times[0] + k * self.cycle_s)
-        else:
-            due = t0 + k * self.cycle_s
-            if not self.cfg.lockstep:
-                wait = due - time.perf_counter()
-                if wait > 0:
-                    time.sleep(wait)
-            offset = time.perf_counter() - due
-            with self.cond:
-                self.cycle = k
-            self.network.send_message(p.SYNC_ID, b"")
+            stats.cycles += 1
+            if k:  # jitter: the SYNC interval's deviation from the period
+                stats.offsets_s.append(times[k] - times[k - 1] - self.cycle_s)
+            self._watch(k)
+            return
+        due = t0 + k * self.cycle_s
+        if not self.cfg.lockstep:
+            wait = due - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+        offset = time.perf_counter() - due
+        with self.cond:
+            self.cycle = k
+        self.network.send_message(p.SYNC_ID, b"")
         stats.cycles += 1
         if not self.cfg.lockstep:
             stats.offsets_s.append(offset)
             if offset > self.cfg.late_fraction * self.cycle_s:
                 stats.late_cycles += 1
         self._watch(k)
+
+    def _score_response(self, k: int, stats: CycleStats) -> None:
+        """Periodic SYNC: cycle k is late if the next setpoints left too near SYNC k+1."""
+        with self.cond:
+            heard = self.sync_times[k]
+        if time.time() - heard > (1.0 - self.cfg.late_fraction) * self.cycle_s:
+            stats.late_cycles += 1
 
     def _watch(self, k: int) -> None:
         """Check every drive's latest answer, heartbeat and EMCY; quick-stop on a fault."""

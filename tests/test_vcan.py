@@ -1,0 +1,159 @@
+"""Real SocketCAN: simulator and streamer as two processes on vcan0 inside a QEMU guest.
+
+The guest (tests/vcan/run-vm.sh) boots a stock Debian kernel, which has SocketCAN,
+with this machine's file system read-only; tests/vcan/guest.sh runs the two
+processes there at 50 Hz (Python is ~12x slower under emulation) with the SYNC
+from python-can's send_periodic (the kernel's BCM), and records the bus with
+candump. Here the log is decoded with the project's DBC and compared with the
+setpoints the pipeline plans for the same program.
+"""
+
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cantools
+import numpy as np
+import pytest
+
+from postproc import machine as machine_mod
+from postproc.canbus import protocol as p
+from postproc.canbus.master import Setpoints
+
+HERE = Path(__file__).parent / "vcan"
+RATE = 50
+DETECT_CYCLES = 12
+"""Stated bound: a killed simulator is detected within this many cycles of its last frame
+(three 50 ms heartbeat periods are 7.5 cycles at 50 Hz; the rest is emulation slack)."""
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0 or shutil.which("apt-get") is None,
+    reason="the QEMU vcan0 test needs root and apt-get to install its tools",
+)
+
+
+@pytest.fixture(scope="module")
+def guest(tmp_path_factory):
+    out = tmp_path_factory.mktemp("vcan")
+    prog, long = out / "short.ngc", out / "long.ngc"
+    prog.write_text("G21 G90 G1 X2 F600\nG1 Y1\nG1 X0 Y0\nM2\n")
+    long.write_text("G21 G90 G1 X20 F300\nG1 Y10\nG1 X0 Y0\nM2\n")
+    (out / "job.env").write_text(f"PY={sys.executable}\nPROG={prog}\nLONG={long}\nRATE={RATE}\n")
+    run = subprocess.run(
+        ["bash", str(HERE / "run-vm.sh"), str(HERE / "guest.sh"), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    if run.returncode == 97:
+        pytest.skip(f"the VM could not be prepared here: {run.stderr.strip()[-300:]}")
+    assert run.returncode == 0, run.stderr + _tail(out / "console.log")
+    return out
+
+
+def _tail(path: Path) -> str:
+    return path.read_text(errors="replace")[-3000:] if path.exists() else ""
+
+
+def _frames(log: Path):
+    """(time, id, data) of a candump -L log."""
+    out = []
+    for line in log.read_text().splitlines():
+        parts = line.split()
+        if len(parts) == 3 and "#" in parts[2]:
+            ident, data = parts[2].split("#", 1)
+            out.append((float(parts[0].strip("()")), int(ident, 16), bytes.fromhex(data)))
+    return out
+
+
+def test_job_runs_to_the_end_on_vcan0(guest):
+    assert (guest / "stream1.rc").read_text().strip() == "0", _tail(guest / "stream1.log")
+    report = json.loads((guest / "stream1.json").read_text())
+    assert report["stopped"] is None and report["cycles"] > 0
+    assert "max_position_error_um" in report
+    frames = _frames(guest / "bus1.log")
+    emcy = [f for f in frames if p.EMCY_BASE < f[1] <= p.EMCY_BASE + 6 and any(f[2][:2])]
+    assert emcy == []
+    db = cantools.database.load_file(str(p.dbc_path()))
+    last = {}
+    for _, ident, data in frames:
+        if p.TPDO1_BASE < ident <= p.TPDO1_BASE + 6:
+            last[ident - p.TPDO1_BASE] = db.decode_message(ident, data)["statusword"]
+    assert set(last) == set(range(1, 7))
+    assert all(p.State.of(w) == p.State.OPERATION_ENABLED for w in last.values())
+    # on time, independently from the log: the six setpoints a SYNC consumes reached the
+    # bus before it. The master's rule (sent with 20 % of a period to go) is stricter.
+    syncs = [k for k, f in enumerate(frames) if f[1] == p.SYNC_ID]
+    first_rpdo = next(k for k, f in enumerate(frames) if p.RPDO1_BASE < f[1] <= p.RPDO1_BASE + 6)
+    streamed = [k for k in syncs if k > first_rpdo][: report["cycles"]]
+    fed = [
+        sum(p.RPDO1_BASE < f[1] <= p.RPDO1_BASE + 6 for f in frames[a + 1 : b]) == 6
+        for a, b in itertools.pairwise(streamed)
+    ]
+    on_bus = sum(fed) / len(fed)
+    master_share, jitter = report["on_time_share"], report["jitter_p99_ms"]
+    print(
+        f"vcan0 at {RATE} Hz: {report['cycles']} cycles, on time {100 * master_share:.1f} %"
+        f" (master), {100 * on_bus:.1f} % (bus log), SYNC jitter p99 {jitter:.2f} ms"
+    )
+    assert on_bus >= report["on_time_share"] - 2 / len(fed)
+    assert report["on_time_share"] >= 0.8  # the guest holds the cycle
+
+
+def test_every_rpdo_is_the_planned_setpoint_in_order(guest, tmp_path):
+    m = machine_mod.load("paper")
+    ref = tmp_path / "legs.npy"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "postproc.cli",
+            "post",
+            str(guest / "short.ngc"),
+            "--rate",
+            str(RATE),
+            "-o",
+            str(ref),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    rec = np.load(ref)
+    planned = Setpoints(m).encode(np.column_stack([rec[f"l{i}"] for i in range(1, 7)]))
+    db = cantools.database.load_file(str(p.dbc_path()))
+    frames = _frames(guest / "bus1.log")
+    start = next(k for k, f in enumerate(frames) if f[1] == p.SYNC_ID)
+    for node in range(1, 7):
+        sent = [
+            db.decode_message(i, d)["target_position"]
+            for _, i, d in frames
+            if i == p.RPDO1_BASE + node
+        ]
+        # the RPDOs of the stream (after bring-up): one per planned sample, in order
+        assert sent[-len(planned) :] == planned[:, node - 1].tolist(), node
+    syncs = [t for t, i, _ in frames[start:] if i == p.SYNC_ID]
+    assert len(syncs) >= len(planned)
+
+
+def test_killing_the_simulator_stops_the_stream(guest):
+    rc = (guest / "stream2.rc").read_text().strip()
+    log = (guest / "stream2.log").read_text()
+    assert rc != "0" and "heartbeat lost" in log, log
+    frames = _frames(guest / "bus2.log")
+    drive_ids = {p.TPDO1_BASE + n for n in range(1, 7)} | {
+        p.HEARTBEAT_BASE + n for n in range(1, 7)
+    }
+    last_drive = max(t for t, i, _ in frames if i in drive_ids)
+    quick = [
+        t
+        for t, i, d in frames
+        if p.RPDO1_BASE < i <= p.RPDO1_BASE + 6 and p.unpack_pdo(d)[0] == p.CW_QUICK_STOP
+    ]
+    assert quick, "no quick stop on the bus"
+    syncs_between = [t for t, i, _ in frames if i == p.SYNC_ID and last_drive < t < quick[0]]
+    print(f"simulator killed: stream stopped {len(syncs_between)} SYNCs after its last frame")
+    assert len(syncs_between) <= DETECT_CYCLES, len(syncs_between)

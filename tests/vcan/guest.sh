@@ -1,0 +1,41 @@
+# Runs inside the VM (see run-vm.sh): vcan0 is up, $OUT is writable, job.env in it names
+# the project's Python and the programs. Two runs, each with the simulator and the
+# streamer as separate processes and the bus recorded by candump:
+#   1. a whole job;  2. a longer job during which the simulator is killed.
+set -u
+. "$OUT/job.env"
+cd "$OUT"
+up() {  # wait (emulation is slow) until the simulator says it listens
+    i=0
+    while ! grep -q "6 drives" "$1" 2>/dev/null; do
+        sleep 0.5; i=$((i + 1))
+        if [ $i -gt 360 ]; then echo "simulator did not start" >> "$1"; return 1; fi
+    done
+}
+bus="-i socketcan -c vcan0 --rate $RATE"
+
+candump -L vcan0 > bus1.log & dump=$!
+$PY -m postproc.cli sim $bus > sim1.log 2>&1 & sim=$!
+up sim1.log
+date +%s.%N > t1_start
+$PY -m postproc.cli stream "$PROG" $bus --sync periodic --report stream1.json > stream1.log 2>&1
+echo $? > stream1.rc
+date +%s.%N > t1_end
+kill $sim; wait $sim
+sleep 0.5; kill $dump
+
+candump -L vcan0 > bus2.log & dump=$!
+$PY -m postproc.cli sim $bus > sim2.log 2>&1 & sim=$!
+up sim2.log
+$PY -m postproc.cli stream "$LONG" $bus --sync periodic > stream2.log 2>&1 & stream=$!
+i=0  # kill the simulator once some 100 SYNCs have gone by
+while [ $i -lt 1200 ]; do
+    n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 100 ] && break
+    sleep 0.1; i=$((i + 1))
+done
+kill -9 $sim
+date +%s.%N > killed_at
+wait $stream
+echo $? > stream2.rc
+sleep 0.5; kill $dump
+exit 0
