@@ -1,6 +1,7 @@
 #!/bin/bash
 # Boot a throw-away Debian kernel under QEMU with a real SocketCAN vcan0 and run one
-# script in it. The guest sees this machine's / read-only (9p), chroots into it, and
+# script in it. The guest sees this machine's / read-only (9p; /tmp included, so a
+# checkout or venv there works; TMPDIR is /run), chroots into it, and
 # writes its results to $OUT (a writable 9p share). No network device.
 #
 #   run-vm.sh GUEST_SCRIPT OUT_DIR       exit status: the guest script's (99: no answer)
@@ -94,7 +95,7 @@ while read -r m; do insmod /lib/modules/\$m || echo "init: insmod \$m failed"; d
 o=trans=virtio,version=9p2000.L,msize=262144
 mount -t 9p -o \$o,ro hostroot /host || echo "init: cannot mount the host root"
 mount -t proc proc /host/proc; mount -t sysfs sys /host/sys; mount -t devtmpfs dev /host/dev
-mount -t tmpfs run /host/run; mount -t tmpfs shm /host/dev/shm; mount -t tmpfs tmp /host/tmp
+mount -t tmpfs run /host/run; mkdir -p /host/dev/shm && mount -t tmpfs shm /host/dev/shm
 mkdir -p /host$out && mount -t 9p -o \$o outshare /host$out || echo "init: cannot mount the results share"
 echo "init: guest up at \$(cut -d' ' -f1 /proc/uptime) s"
 chroot /host /usr/bin/env -i PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
