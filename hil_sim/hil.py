@@ -20,7 +20,7 @@ import numpy as np
 
 from postproc.canbus import bus as canbus
 from postproc.canbus.master import Master, StreamError
-from postproc.cli_stream import Refused, checked_job, master_config
+from postproc.cli_stream import checked_job, master_config
 from postproc.tracking import Tracker, stream_tracked
 
 from .commands import start_drives
@@ -28,11 +28,7 @@ from .commands import start_drives
 
 def run_hil(args: argparse.Namespace) -> int:
     """``hexapod hil``: see the module docstring."""
-    try:
-        job, m = checked_job(args, args.program)
-    except Refused as exc:
-        print(exc, file=sys.stderr)
-        return 1
+    job, m = checked_job(args, args.program)
     cfg = canbus.config(args, channel=args.channel or f"hexapod-hil-{os.getpid()}")
     sim_bus, master_bus = canbus.open_bus(cfg), canbus.open_bus(cfg)
     log_bus = log_notifier = None
@@ -41,18 +37,15 @@ def run_hil(args: argparse.Namespace) -> int:
         log_notifier = can.Notifier(log_bus, [can.Logger(args.log)], 0.1)
     bank, net = start_drives(args, sim_bus, m, job.dt)
     tracker = Tracker(m)
-    error = None
-    stats = None
+    error = stats = None
     try:
         with Master(
             master_bus, m, master_config(args, lockstep=not args.realtime), cycle_s=job.dt
         ) as master:
             master.bring_up()
-
-            try:
-                stats = stream_tracked(master, job.frames(), tracker)
-            except StreamError as exc:
-                error = exc
+            stats = stream_tracked(master, job.frames(), tracker)
+    except StreamError as exc:  # bring-up or stream: the drives are quick-stopped
+        error = exc
     finally:
         for node in bank.nodes.values():
             node.nmt.stop_heartbeat()

@@ -10,7 +10,7 @@ from pathlib import Path
 from . import machine as machine_mod
 from .canbus import bus as canbus
 from .canbus.master import Master, MasterConfig, StreamError
-from .errors import InputError
+from .errors import InputError, Refused
 from .pipeline import Job, Options
 from .tracking import Tracker, stream_tracked
 
@@ -93,7 +93,11 @@ def master_config(args: argparse.Namespace, lockstep: bool = False) -> MasterCon
 
 
 def checked_job(args: argparse.Namespace, program: str) -> tuple[Job, machine_mod.Machine]:
-    """The job, after a full pass that found no violation (else InputError-like refusal)."""
+    """The job, after a full checking pass found no violation (else :class:`Refused`).
+
+    The pass runs the whole pipeline once before anything moves, since a stream cannot
+    be taken back; the job returned runs it again, so memory stays bounded.
+    """
     m = machine_mod.load(args.machine)
     if args.rate is not None and not (0 < args.rate <= 10_000):
         raise InputError("--rate must be 0..10000 Hz", "--rate")
@@ -113,16 +117,8 @@ def checked_job(args: argparse.Namespace, program: str) -> tuple[Job, machine_mo
     return Job(program, m, opts), m
 
 
-class Refused(Exception):
-    """The program does not fit the machine: nothing is streamed."""
-
-
 def _stream(args: argparse.Namespace) -> int:
-    try:
-        job, m = checked_job(args, args.program)
-    except Refused as exc:
-        print(exc, file=sys.stderr)
-        return 1
+    job, m = checked_job(args, args.program)
     cfg = canbus.config(args)
     if args.sync == "periodic" and cfg["interface"] == "virtual":
         cfg["receive_own_messages"] = True  # to hear the periodic SYNC it sends itself

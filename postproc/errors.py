@@ -1,4 +1,5 @@
-"""The one error type for bad input, carrying where it is and which rule it breaks."""
+"""The errors a command reports as a message, never a traceback: bad input (with where it is
+and which rule it breaks), and a program refused because it does not fit the machine."""
 
 from __future__ import annotations
 
@@ -40,3 +41,7 @@ class InputError(Exception):
     def __str__(self) -> str:
         field = f"{self.field}: " if self.field else ""
         return f"{self.where}: error: {field}{self.message}"
+
+
+class Refused(Exception):
+    """The program does not fit the machine, so nothing is streamed (the CLI exits 1)."""
