@@ -146,7 +146,8 @@ def _stream(args: argparse.Namespace) -> int:
         result.update(tracker.report())
         Path(args.report).write_text(json.dumps(result, indent=2) + "\n")
     if error is not None:
-        print(f"hexapod stream: stopped: {error}; all drives quick-stopped", file=sys.stderr)
+        stopped = "; all drives quick-stopped" if error.quick_stopped else ""
+        print(f"hexapod stream: stopped: {error}{stopped}", file=sys.stderr)
         return 1
     s = stats.as_dict()
     print(

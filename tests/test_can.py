@@ -201,9 +201,14 @@ def test_a_bad_row_stops_the_stream_before_it_is_sent(rig):
     bad[5, 0] = M.max_length + 1.0
     with rig.master as master:
         master.bring_up()
-        with pytest.raises(StreamError, match="outside the stroke"):
+        with pytest.raises(StreamError, match="outside the stroke") as err:
             master.stream([good, bad])
+        time.sleep(0.1)  # the drives' notifier takes the quick stop
     assert all(0 <= c <= 150_000 for _, c in rig.rpdos())
+    # a refused row stops the stream like a fault does: every drive quick-stopped
+    assert err.value.quick_stopped
+    assert [cw for cw, _ in rig.rpdos()[-6:]] == [p.CW_QUICK_STOP] * 6
+    assert all(rig.bank.drives[n].state == p.State.QUICK_STOP_ACTIVE for n in range(1, 7))
 
 
 def test_heartbeat_loss_stops_the_stream(rig):

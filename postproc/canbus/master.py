@@ -35,6 +35,8 @@ class StreamError(Exception):
         self.message = message
         self.node = node
         self.cycle = cycle
+        self.quick_stopped = False
+        """Set by :meth:`Master.stream`, which quick-stops every drive before raising."""
 
     def __str__(self) -> str:
         where = f"node {self.node}: " if self.node is not None else ""
@@ -259,33 +261,34 @@ class Master:
 
         With ``record`` the actual lengths answered at every SYNC are kept, to be
         taken with :meth:`take_actual` (the caller may take them between blocks).
+        Whatever stops the stream (a StreamError), every drive is quick-stopped
+        first, while the periodic SYNC, if any, still runs.
         """
         stats = CycleStats(self.cycle_s)
         self.record = record
         rows = self._rows(blocks)
-        try:
-            first = next(rows)
-        except StopIteration:
-            return stats
-        if self.start is not None:
-            gap = np.abs(self.setpoints.retracted + first / p.COUNTS_PER_MM - self.start).max()
-            if gap > self.cfg.following_window_mm / 2:
-                raise StreamError(
-                    f"the bed is {gap:.3f} mm (leg length) from the program's first pose; "
-                    "bring it there before streaming"
-                )
-        self._send_targets(p.CW_ENABLE_OPERATION, first)
         task = None
-        if self.cfg.periodic_sync:
-            import can
-
-            with self.cond:
-                self.syncs, self.sync_times = 0, []
-            sync = can.Message(arbitration_id=p.SYNC_ID, is_extended_id=False, data=b"")
-            task = self.network.bus.send_periodic(sync, self.cycle_s)
-        t0 = time.perf_counter()
-        k = 0
         try:
+            first = next(rows, None)
+            if first is None:
+                return stats
+            if self.start is not None:
+                gap = np.abs(self.setpoints.retracted + first / p.COUNTS_PER_MM - self.start).max()
+                if gap > self.cfg.following_window_mm / 2:
+                    raise StreamError(
+                        f"the bed is {gap:.3f} mm (leg length) from the program's first pose; "
+                        "bring it there before streaming"
+                    )
+            self._send_targets(p.CW_ENABLE_OPERATION, first)
+            if self.cfg.periodic_sync:
+                import can
+
+                with self.cond:
+                    self.syncs, self.sync_times = 0, []
+                sync = can.Message(arbitration_id=p.SYNC_ID, is_extended_id=False, data=b"")
+                task = self.network.bus.send_periodic(sync, self.cycle_s)
+            t0 = time.perf_counter()
+            k = 0
             for nxt in rows:
                 self._cycle(k, t0, stats)
                 self._send_targets(p.CW_ENABLE_OPERATION, nxt)
@@ -293,6 +296,10 @@ class Master:
                     self._score_response(k, stats)
                 k += 1
             self._cycle(k, t0, stats)
+        except StreamError as exc:
+            self.quick_stop()
+            exc.quick_stopped = True
+            raise
         finally:
             if task is not None:
                 task.stop()
@@ -344,7 +351,7 @@ class Master:
             stats.late_cycles += 1
 
     def _watch(self, k: int) -> None:
-        """Check every drive's latest answer, heartbeat and EMCY; quick-stop on a fault."""
+        """Check every drive's latest answer, heartbeat and EMCY; StreamError on a fault."""
         limit = self.cfg.answer_timeout_s if self.cfg.lockstep else 0.0
         deadline = time.monotonic() + limit
         with self.cond:
@@ -379,7 +386,6 @@ class Master:
             elif word & p.SW_FOLLOWING_ERROR:
                 problem = StreamError("following error beyond the window", nid, k)
         if problem is not None:
-            self.quick_stop()
             raise problem
         if self.record:  # the latest answer (in real time it may be the last cycle's)
             start = self._start_counts
