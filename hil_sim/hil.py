@@ -19,7 +19,7 @@ import can
 import numpy as np
 
 from postproc.canbus import bus as canbus
-from postproc.canbus.master import Master, StreamError
+from postproc.canbus.master import CycleStats, Master, StreamError
 from postproc.cli_stream import checked_job, master_config
 from postproc.tracking import Tracker, stream_tracked
 
@@ -61,9 +61,7 @@ def run_hil(args: argparse.Namespace) -> int:
             "program": args.program,
             "machine": m.name,
             "loop": {"kp": args.kp, "feed_forward": args.feed_forward},
-            "cycles": stats.cycles if stats else 0,
-            "late_cycles": stats.late_cycles if stats else 0,
-            "jitter_p99_ms": stats.jitter_p99_ms if stats else 0.0,
+            **(stats or CycleStats(job.dt)).as_dict(),
             "realtime": args.realtime,
             "stopped": str(error) if error else None,
         }

@@ -132,11 +132,7 @@ class Arc(Feed):
         direction: str,
         turns: int,
     ) -> None:
-        self.line = line
-        self.end = end
-        self.feed = feed
-        self.time = time
-        self.path = path
+        super().__init__(line, end, feed, time, path)
         self.center = center
         self.plane = plane
         self.direction = direction

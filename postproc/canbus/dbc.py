@@ -93,4 +93,5 @@ def build(node_ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6)) -> Database:
 
 
 def dbc_text(node_ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6)) -> str:
+    """The DBC file's text (what ``hexapod_drive.dbc`` ships, for these node ids)."""
     return build(node_ids).as_dbc_string()
