@@ -33,7 +33,14 @@ class Tracker:
         self.trace: list[np.ndarray] = []
         self.every = 1
 
-    def add(self, t, line, pose_cmd, lengths_act) -> None:
+    def add(
+        self,
+        t: np.ndarray,
+        line: np.ndarray,
+        pose_cmd: np.ndarray,
+        lengths_act: np.ndarray,
+    ) -> None:
+        """Fold in one block: times, source lines, commanded poses, actual lengths (n, 6)."""
         fk = kin.forward(self.m, lengths_act, guess=pose_cmd)
         ok = fk.converged
         self.unconverged += int((~ok).sum())
@@ -47,13 +54,25 @@ class Tracker:
         self.sum_ang2 += float(ang @ ang)
         self.max_pos = max(self.max_pos, float(pos.max()))
         self.max_ang = max(self.max_ang, float(ang.max()))
-        for li in np.unique(line):
-            sel = line == li
-            rec = self.lines.setdefault(int(li), [0, 0.0, 0.0, 0.0])
-            rec[0] += int(sel.sum())
-            rec[1] += float(pos[sel] @ pos[sel])
-            rec[2] = max(rec[2], float(pos[sel].max()))
-            rec[3] = max(rec[3], float(ang[sel].max()))
+        ids, inv = np.unique(line, return_inverse=True)  # one pass, however many lines
+        count = np.bincount(inv, minlength=len(ids))
+        sum2 = np.bincount(inv, weights=pos * pos, minlength=len(ids))
+        worst_pos, worst_ang = np.zeros(len(ids)), np.zeros(len(ids))
+        np.maximum.at(worst_pos, inv, pos)
+        np.maximum.at(worst_ang, inv, ang)
+        for li, c, s2, wp, wa in zip(
+            ids.tolist(),
+            count.tolist(),
+            sum2.tolist(),
+            worst_pos.tolist(),
+            worst_ang.tolist(),
+            strict=True,
+        ):
+            rec = self.lines.setdefault(li, [0, 0.0, 0.0, 0.0])
+            rec[0] += c
+            rec[1] += s2
+            rec[2] = max(rec[2], wp)
+            rec[3] = max(rec[3], wa)
         self.trace.append(np.column_stack([t, pose_cmd[:, :3], act[:, :3]])[:: self.every])
         if sum(len(x) for x in self.trace) > 2 * PLOT_POINTS:
             merged = np.concatenate(self.trace)[::2]
@@ -61,6 +80,7 @@ class Tracker:
             self.every *= 2
 
     def report(self) -> dict:
+        """The figures so far: max and RMS errors overall, and per line (worst first)."""
         per_line = sorted(
             (
                 {
