@@ -11,10 +11,8 @@ from pathlib import Path
 from . import machine as machine_mod
 from .errors import InputError
 from .pipeline import Job, Options
-from .sinks import Sink, open_sink
+from .sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
 
-LEG_COLUMNS = [f"l{i}" for i in range(1, 7)]
-POSE_COLUMNS = ["x", "y", "z", "roll", "pitch", "yaw"]
 DEMO = Path(__file__).with_name("demo") / "pocket.ngc"
 
 

@@ -13,9 +13,8 @@ from . import csvtable
 from . import kinematics as kin
 from . import machine as machine_mod
 from .errors import InputError
+from .sinks import LEG_COLUMNS, POSE_COLUMNS
 
-POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
-LENGTH_COLUMNS = tuple(f"l{i}" for i in range(1, 7))
 EXTENSION_COLUMNS = tuple(f"e{i}" for i in range(1, 7))
 
 
@@ -109,7 +108,7 @@ def register_ik(sub: argparse._SubParsersAction) -> None:
 
 def _ik(args: argparse.Namespace) -> int:
     m = machine_mod.load(args.machine)
-    header = EXTENSION_COLUMNS if args.extension else LENGTH_COLUMNS
+    header = EXTENSION_COLUMNS if args.extension else LEG_COLUMNS
     offset = m.retracted if args.extension else 0.0
 
     def convert(block: np.ndarray) -> np.ndarray:
@@ -184,7 +183,7 @@ def _fk(args: argparse.Namespace) -> int:
         convert(np.array([args.legs]), m.retracted if args.extension else 0.0, sys.stdout)
     else:
         with _open_input(args.file) as (f, source):
-            which, blocks = csvtable.read_columns(f, [LENGTH_COLUMNS, EXTENSION_COLUMNS], source)
+            which, blocks = csvtable.read_columns(f, [LEG_COLUMNS, EXTENSION_COLUMNS], source)
             offset = m.retracted if which == 1 else 0.0
             for block in blocks:
                 convert(block, offset, sys.stdout)

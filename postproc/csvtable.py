@@ -112,6 +112,19 @@ def format_rows(rows: NDArray[np.float64]) -> str:
     return "".join(",".join(map(repr, r)) + "\n" for r in rows.tolist())
 
 
+def stream_header(columns: Sequence[str]) -> str:
+    """The header line of a sample stream in CSV: ``t,line,`` then the value columns."""
+    return ",".join(["t", "line", *columns]) + "\n"
+
+
+def format_stream(t: NDArray[np.float64], line: NDArray[np.int64], values: NDArray) -> str:
+    """CSV rows ``t,line,values...`` of a block of samples, floats in shortest round-trip form."""
+    return "".join(
+        f"{a!r},{b}," + ",".join(map(repr, r)) + "\n"
+        for a, b, r in zip(t.tolist(), line.tolist(), values.tolist(), strict=True)
+    )
+
+
 def write_table(out: TextIO, header: Sequence[str], blocks: Iterable[NDArray[np.float64]]) -> None:
     """Write a header and float blocks as CSV."""
     out.write(",".join(header) + "\n")

@@ -25,6 +25,11 @@ from numpy.typing import NDArray
 from . import csvtable
 from .errors import InputError
 
+POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
+"""A pose's columns: mm and deg, R = Rz(yaw)·Ry(pitch)·Rx(roll) (docs/kinematics.md)."""
+LEG_COLUMNS = tuple(f"l{i}" for i in range(1, 7))
+"""Leg lengths joint to joint, mm, legs 1..6."""
+
 
 class Sink:
     """Writes a stream of (t, line, values) blocks to one file."""
@@ -58,14 +63,10 @@ class CsvSink(Sink):
     def __init__(self, path, columns) -> None:
         super().__init__(path, columns)
         self.f = open(self.part, "w", encoding="utf-8", newline="")  # noqa: SIM115
-        self.f.write(",".join(["t", "line", *self.columns]) + "\n")
+        self.f.write(csvtable.stream_header(self.columns))
 
     def write(self, t, line, values) -> None:
-        rows = csvtable.format_rows(values).splitlines()
-        lines = line.tolist()
-        self.f.write(
-            "".join(f"{ti!r},{li},{r}\n" for ti, li, r in zip(t.tolist(), lines, rows, strict=True))
-        )
+        self.f.write(csvtable.format_stream(t, line, values))
         self.rows += len(t)
 
     def _finish(self) -> None:

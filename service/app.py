@@ -13,7 +13,7 @@ import json
 import os
 import re
 import uuid
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from datetime import datetime
 from pathlib import Path
@@ -31,6 +31,7 @@ from postproc import __version__, csvtable
 from postproc import machine as machine_mod
 from postproc.errors import InputError
 from postproc.gcode import parse_file
+from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
 
 from . import problems
 from .problems import Problem
@@ -467,7 +468,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
             raise Problem(409, f"job {row.id} has no {what}")
         return path
 
-    def _stream(request: Request, job_id: str, fmt: str | None, what: str, columns: list[str]):
+    def _stream(request: Request, job_id: str, fmt: str | None, what: str, columns: Sequence[str]):
         async def go():
             row = await _get(job_id)
             path = _results(row, what)
@@ -481,14 +482,12 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     @app.get("/api/v1/jobs/{job_id}/legs", tags=["jobs"], dependencies=api, responses=PROBLEMS)
     async def job_legs(request: Request, job_id: JOB_ID, fmt: FORMAT = None) -> Response:
         """The leg-length stream ``t, line, l1..l6`` as CSV, NDJSON or NPY."""
-        return await _stream(request, job_id, fmt, "legs.npy", ["l1", "l2", "l3", "l4", "l5", "l6"])
+        return await _stream(request, job_id, fmt, "legs.npy", LEG_COLUMNS)
 
     @app.get("/api/v1/jobs/{job_id}/poses", tags=["jobs"], dependencies=api, responses=PROBLEMS)
     async def job_poses(request: Request, job_id: JOB_ID, fmt: FORMAT = None) -> Response:
         """The pose stream ``t, line, x, y, z, roll, pitch, yaw`` as CSV, NDJSON or NPY."""
-        return await _stream(
-            request, job_id, fmt, "poses.npy", ["x", "y", "z", "roll", "pitch", "yaw"]
-        )
+        return await _stream(request, job_id, fmt, "poses.npy", POSE_COLUMNS)
 
     @app.get("/api/v1/jobs/{job_id}/report", tags=["jobs"], dependencies=api, responses=PROBLEMS)
     async def job_report(job_id: JOB_ID) -> dict[str, Any]:
@@ -723,24 +722,20 @@ def _negotiate(fmt: str | None, accept: str) -> str:
     raise Problem(406, "results come as text/csv, application/x-ndjson or application/x-npy")
 
 
-def _table(path: Path, columns: list[str], kind: str):
+def _table(path: Path, columns: Sequence[str], kind: str):
     """Yield a stored .npy stream as CSV or NDJSON text, a block at a time."""
     rec = np.load(path, mmap_mode="r")
     if kind == "csv":
-        yield (",".join(["t", "line", *columns]) + "\n").encode()
+        yield csvtable.stream_header(columns).encode()
     for start in range(0, len(rec), 32768):
         block = rec[start : start + 32768]
-        t = block["t"].tolist()
-        line = block["line"].tolist()
         vals = np.column_stack([block[c] for c in columns])
         if kind == "csv":
-            rows = csvtable.format_rows(vals).splitlines()
-            yield "".join(
-                f"{a!r},{b},{r}\n" for a, b, r in zip(t, line, rows, strict=True)
-            ).encode()
+            yield csvtable.format_stream(block["t"], block["line"], vals).encode()
         else:
-            v = vals.tolist()
             yield "".join(
                 json.dumps({"t": a, "line": b, **dict(zip(columns, r, strict=True))}) + "\n"
-                for a, b, r in zip(t, line, v, strict=True)
+                for a, b, r in zip(
+                    block["t"].tolist(), block["line"].tolist(), vals.tolist(), strict=True
+                )
             ).encode()

@@ -24,7 +24,7 @@ from pathlib import Path
 from postproc import machine as machine_mod
 from postproc.errors import InputError
 from postproc.pipeline import Job, Options
-from postproc.sinks import open_sink
+from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
 
 from .problems import from_input_error
 from .settings import Settings
@@ -32,8 +32,6 @@ from .store import Store
 
 log = logging.getLogger("hexapod.service")
 
-LEG_COLUMNS = [f"l{i}" for i in range(1, 7)]
-POSE_COLUMNS = ["x", "y", "z", "roll", "pitch", "yaw"]
 HEARTBEAT_S = 0.5
 
 
