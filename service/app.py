@@ -221,13 +221,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
             m = await run_in_threadpool(resolve_machine, store(), name)
         except InputError:
             raise Problem(404, f"no machine {name!r}") from None
-        return MachineDetail(
-            name=name,
-            source=source,
-            description=m.spec.description,
-            spec=m.spec.model_dump(mode="json", exclude_none=True),
-            toml=m.to_toml(),
-        )
+        return _machine_detail(name, source, m)
 
     @app.post(
         "/api/v1/machines",
@@ -255,7 +249,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     )
     async def register_machine(request: Request) -> JSONResponse:
         """Register a machine file (TOML); it is validated, 422 names the field."""
-        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        ctype = _content_type(request)
         if ctype == "multipart/form-data":
             form = await request.form()
             upload = form.get("machine")
@@ -284,15 +278,8 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
             )
         if not await run_in_threadpool(store().add_machine, name, m.to_toml()):
             raise Problem(409, f"a machine named {name!r} is already registered", field="name")
-        body = MachineDetail(
-            name=name,
-            source="registered",
-            description=m.spec.description,
-            spec=m.spec.model_dump(mode="json", exclude_none=True),
-            toml=m.to_toml(),
-        )
         return JSONResponse(
-            body.model_dump(mode="json"),
+            _machine_detail(name, "registered", m).model_dump(mode="json"),
             status_code=201,
             headers={"Location": f"/api/v1/machines/{name}"},
         )
@@ -349,7 +336,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         declared = request.headers.get("content-length")
         if declared and declared.isdigit() and int(declared) > settings.max_upload + (1 << 16):
             raise Problem(413, f"program over the {settings.max_upload}-byte limit")
-        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        ctype = _content_type(request)
         job_id = uuid.uuid4().hex
         tmp = settings.programs / f".{job_id}.upload"
         try:
@@ -720,6 +707,22 @@ def _negotiate(fmt: str | None, accept: str) -> str:
     if not prefs:
         return "csv"
     raise Problem(406, "results come as text/csv, application/x-ndjson or application/x-npy")
+
+
+def _machine_detail(name: str, source: str, m: machine_mod.Machine) -> MachineDetail:
+    """A machine as the API shows it: its resolved spec and its TOML."""
+    return MachineDetail(
+        name=name,
+        source=source,
+        description=m.spec.description,
+        spec=m.spec.model_dump(mode="json", exclude_none=True),
+        toml=m.to_toml(),
+    )
+
+
+def _content_type(request: Request) -> str:
+    """The request's media type, without parameters, lower-case."""
+    return request.headers.get("content-type", "").split(";")[0].strip().lower()
 
 
 def _table(path: Path, columns: Sequence[str], kind: str):
