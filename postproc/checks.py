@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kinematics as kin
+from .kernels import angular_rows
 from .machine import Machine
 
 COND_ANCHOR = 32
@@ -107,6 +108,8 @@ class Stats:
     length_max: NDArray[np.float64] = field(default_factory=lambda: np.full(6, -np.inf))
     speed_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     accel_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    jerk_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    """Peak third difference of each leg's setpoints over dt³ (reported, not limited)."""
     base_angle_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     plate_angle_max: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     condition_max: float = 0.0
@@ -143,7 +146,7 @@ class Checker:
         self.stats = Stats()
         self.spans: list[Span] = []
         self._open: dict[tuple, _Open] = {}
-        self._prev = np.empty((6, 0))  # the last two lengths of the previous block
+        self._prev = np.empty((6, 0))  # the last three lengths of the previous block
         self._k0 = 0  # global index of the block's first sample
         self._B = machine.base_joints.T[:, :, None]
         self._L = machine.characteristic_length
@@ -207,11 +210,12 @@ class Checker:
         hist = np.concatenate([self._prev, lengths], axis=1)
         v = np.abs(_tail(np.diff(hist, axis=1), n)) * (1.0 / self.dt)
         a = np.abs(_tail(np.diff(hist, 2, axis=1), n)) * (1.0 / self.dt**2)
-        self._prev = hist[:, -2:]
-        self.last_speed, self.last_accel = v, a
+        j = np.abs(_tail(np.diff(hist, 3, axis=1), n)) * (1.0 / self.dt**3)
+        self._prev = hist[:, -3:]
         v_hi, a_hi = v.max(axis=1), a.max(axis=1)
         np.maximum(st.speed_max, v_hi, out=st.speed_max)
         np.maximum(st.accel_max, a_hi, out=st.accel_max)
+        np.maximum(st.jerk_max, j.max(axis=1), out=st.jerk_max)
         self._check(
             "speed", t, line, v > lim["speed"], v, lim["speed"], False, v_hi.max() > lim["speed"]
         )
@@ -273,12 +277,8 @@ class Checker:
     def _steps(self, u: NDArray, T: NDArray, n: int) -> tuple[NDArray, NDArray]:
         """The Jacobians' angular rows w_i = (B_i − T) × u_i / L (3, 6, n) and the
         Frobenius norm of each sample's Jacobian change from the previous one (n,)."""
-        r = self._B - T[:, None, :]
-        inv_l = 1.0 / self._L
-        w = np.empty_like(u)
-        np.multiply(r[1] * u[2] - r[2] * u[1], inv_l, out=w[0])
-        np.multiply(r[2] * u[0] - r[0] * u[2], inv_l, out=w[1])
-        np.multiply(r[0] * u[1] - r[1] * u[0], inv_l, out=w[2])
+        w = angular_rows(self._B - T[:, None, :], u)
+        w *= 1.0 / self._L
         du = np.diff(u.reshape(18, n), axis=1)
         dw = np.diff(w.reshape(18, n), axis=1)
         dj = np.sqrt(np.einsum("kn,kn->n", du, du) + np.einsum("kn,kn->n", dw, dw))

@@ -43,7 +43,9 @@ def register_post(sub: argparse._SubParsersAction) -> None:
         "--rate", type=float, metavar="HZ", help="sample rate (default: the machine's cycle)"
     )
     p.add_argument(
-        "--fit-feed", action="store_true", help="slow lines that overrun leg speed/accel"
+        "--fit-feed",
+        action="store_true",
+        help="no longer needed (the planner keeps the legs within their limits); kept as a no-op",
     )
     p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
     p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
@@ -151,11 +153,12 @@ def _summary(r: dict, written: list[str]) -> str:
         f"  condition <= {r['condition_max']:.2f} (limit {lim['condition']:g}), "
         f"clearance >= {r['clearance_min']:.1f} mm (legs {lim['clearance']:g} mm)",
     ]
-    if r["fit_feed"] and r["fit_feed"]["slowed"]:
-        slowed = r["fit_feed"]["slowed"]
-        worst = min(s["percent_of_programmed"] for s in slowed)
+    slowed = r["slowed"]
+    if slowed["count"]:
+        worst = min(s["percent_of_programmed"] for s in slowed["lines"])
         lines.append(
-            f"  fit-feed slowed {len(slowed)} lines (down to {worst:.0f} % of programmed feed)"
+            f"  limits slowed {slowed['count']:,} lines below their feed "
+            f"(down to {worst:.0f} % of programmed; see --report)"
         )
     if r["fits"]:
         lines.append("  fits the machine")

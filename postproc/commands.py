@@ -211,6 +211,13 @@ def register_parse(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
     p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
     p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file (work offsets, G28/G30)")
+    p.add_argument(
+        "--machine",
+        "-m",
+        metavar="NAME|FILE",
+        help="start at this machine's home position, as hexapod post does (default: "
+        "LinuxCNC's start at X0 Y0 Z0 A0 B0 C0)",
+    )
     p.set_defaults(func=_parse)
 
 
@@ -220,12 +227,18 @@ def _parse(args: argparse.Namespace) -> int:
     from .gcode import parse_file, read_var_file
 
     params = read_var_file(args.var) if args.var else None
+    start = None
+    if args.machine:
+        from . import machine, posemap
+
+        start = posemap.home_position(machine.load(args.machine))
     moves = parse_file(
         args.program,
         strict=args.strict,
         block_delete=args.block_delete,
         parameters=params,
         warn=lambda w: print(w, file=sys.stderr),
+        position=start,
     )
     write = sys.stdout.write
     dumps = json.JSONEncoder(separators=(",", ":")).encode

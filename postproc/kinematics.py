@@ -17,8 +17,8 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .kernels import angular_rows, euler_rate_axes, rotation_entries
 from .machine import Machine
-from .rotation import rotation_entries
 
 CHUNK = 8192
 """Poses per inner block: small enough that every temporary stays in cache."""
@@ -105,29 +105,16 @@ def _frames(
     return R, rp, d
 
 
-def _euler_rate_axes(p: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Spatial angular velocity per unit roll, pitch, yaw rate: (n, 3, 3), columns r, p, y.
-
-    For R = Rz(y)·Ry(p)·Rx(r): ω = ṙ·Rz·Ry·x̂ + ṗ·Rz·ŷ + ẏ·ẑ.
-    """
-    a = np.radians(p[:, 3:])
-    cp, sp = np.cos(a[:, 1]), np.sin(a[:, 1])
-    cy, sy = np.cos(a[:, 2]), np.sin(a[:, 2])
-    E = np.zeros((len(p), 3, 3))
-    E[:, 0, 0], E[:, 1, 0], E[:, 2, 0] = cy * cp, sy * cp, -sp
-    E[:, 0, 1], E[:, 1, 1] = -sy, cy
-    E[:, 2, 2] = 1.0
-    return E
-
-
 def _twist_rows(
     machine: Machine, p: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Twist Jacobian (n, 6, 6) and leg lengths (n, 6): dl_i = u_i·v + ((R·P_i) × u_i)·ω."""
-    _, rp, d = _frames(machine, p)
+    """Twist Jacobian (n, 6, 6) and leg lengths (n, 6): rows [u_i, (B_i − T) × u_i]."""
+    _, _, d = _frames(machine, p)
     length = np.linalg.norm(d, axis=-1)
-    u = d / length[..., None]
-    J = np.concatenate([u, np.cross(rp, u)], axis=-1)
+    u = (d / length[..., None]).transpose(2, 1, 0)
+    r = machine.base_joints.T[:, :, None] - p[:, :3].T[:, None, :]
+    w = angular_rows(r, u)
+    J = np.concatenate([u, w]).transpose(2, 1, 0)
     return J, length
 
 
@@ -148,7 +135,8 @@ def twist_jacobian(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
 
 def _pose_jacobian_rad(machine: Machine, p: NDArray[np.float64]) -> tuple:
     J, length = _twist_rows(machine, p)
-    J[:, :, 3:] = J[:, :, 3:] @ _euler_rate_axes(p)
+    a = np.radians(p[:, 3:])
+    J[:, :, 3:] = J[:, :, 3:] @ euler_rate_axes(a[:, 1], a[:, 2]).transpose(2, 0, 1)
     return J, length
 
 
@@ -359,14 +347,7 @@ def _newton_block(machine, K, M, b, L, q, tol, max_iter):
         r = B - qa[:3, None, :]
         JT = np.empty((6, 6, len(active)))
         JT[:3] = u
-        wx = r[1] * u[2] - r[2] * u[1]
-        wy = r[2] * u[0] - r[0] * u[2]
-        sp, cp = np.sin(qa[4]), np.cos(qa[4])
-        sy, cy = np.sin(qa[5]), np.cos(qa[5])
-        JT[3] = (cy * cp) * wx + (sy * cp) * wy
-        JT[3] -= sp * (r[0] * u[1] - r[1] * u[0])
-        JT[4] = cy * wy - sy * wx
-        np.subtract(r[0] * u[1], r[1] * u[0], out=JT[5])
+        np.einsum("ckm,cim->kim", euler_rate_axes(qa[4], qa[5]), angular_rows(r, u), out=JT[3:])
         step, bad = _solve_unpivoted(np.matmul(K, JT), -(K @ f))
         if bad.any():
             step[:, bad] = _solve_pivoted(JT[:, :, bad].transpose(2, 1, 0), -f[:, bad].T).T

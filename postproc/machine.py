@@ -112,7 +112,9 @@ class Motion(_Strict):
     """Limits of the planned tool path itself (the legs are checked separately).
 
     Linear rates in mm/min and mm/s²; rotary (A/B/C) rates in deg/min and deg/s².
-    ``junction_deviation_mm`` is the G64 tolerance when a program gives no P.
+    Accelerations are per axis, as LinuxCNC's ``MAX_ACCELERATION``.
+    ``blend_tolerance_mm`` is the G64 path tolerance when a program gives no P:
+    a blended corner stays that close to the programmed path.
     """
 
     rapid_mm_min: Positive = 3000.0
@@ -120,7 +122,17 @@ class Motion(_Strict):
     max_accel_mm_s2: Positive = 500.0
     rapid_deg_min: Positive = 1800.0
     max_accel_deg_s2: Positive = 180.0
-    junction_deviation_mm: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.01
+    blend_tolerance_mm: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.01
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "junction_deviation_mm" in data:
+            raise ValueError(
+                "junction_deviation_mm was replaced by blend_tolerance_mm (the G64 path "
+                "tolerance in mm: corners are now blended within it, see docs/post.md)"
+            )
+        return data
 
 
 class MachineSpec(_Strict):

@@ -2,10 +2,12 @@
 
 parse (canonical moves) → plan (timed samples) → map (fixed-tool poses) →
 kinematics (leg lengths) → check (every sample). :class:`Job` runs it once
-per pass and yields :class:`Frame` blocks, so the CLI, the job service and the
-CAN streamer all consume the same stream; memory stays bounded whatever the
-length of the program. With ``fit_feed`` the job first runs dry passes that
-slow the feed of offending lines just enough, then the real one.
+and yields :class:`Frame` blocks, so the CLI, the job service and the CAN
+streamer all consume the same stream; memory stays bounded whatever the length
+of the program. The interpreter and the planner both start at the machine
+position of the home pose, so a first move drives only the axes it names.
+The planner keeps leg speed and acceleration within their limits by itself;
+the checks verify every sample independently.
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ from .gcode import GCodeWarning, parse_file, parse_text
 from .machine import Machine
 from .trajectory import Planner
 
-FIT_MARGIN = 0.97
-"""Fit-feed aims this far under the limit, so rounding never lands on it."""
-FIT_PASSES = 12
+FIT_FEED_NOTE = (
+    "note: --fit-feed is no longer needed: the planner keeps every leg within its speed "
+    "and acceleration limits and the report lists the lines it slowed"
+)
 
 
 class Frame(NamedTuple):
@@ -50,6 +53,7 @@ class Options:
 
     rate_hz: float | None = None
     fit_feed: bool = False
+    """Kept for old callers: a no-op, noted in the warnings (the planner fits feeds itself)."""
     strict: bool = False
     block_delete: bool = False
     parameters: dict[int, float] | None = None
@@ -59,12 +63,13 @@ class Options:
 
 @dataclass
 class Result:
-    """What a finished pass found: spans, extremes, warnings, feed changes."""
+    """What the finished job found: spans, extremes, warnings, lines the limits slowed."""
 
     spans: list[Span] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     slowed: dict[int, float] = field(default_factory=dict)
-    passes: int = 0
+    """Line → percent of its programmed feed reached, for the (at most 1000) most slowed."""
+    slowed_count: int = 0
     duration: float = 0.0
     samples: int = 0
     stats: Stats | None = None
@@ -99,6 +104,7 @@ class Job:
         self.options = options or Options()
         self.progress = progress
         self.dt = 1.0 / self.options.rate_hz if self.options.rate_hz else machine.cycle_s
+        self.start = tuple(float(v) for v in posemap.home_position(machine))
         self.result = Result()
 
     def _moves(self, warn: Callable[[GCodeWarning], None]):
@@ -108,63 +114,42 @@ class Job:
             block_delete=opts.block_delete,
             parameters=opts.parameters,
             warn=warn,
+            position=self.start,
         )
         if self.text:
             return parse_text(str(self.program), source=self.source, **kw)
         return parse_file(self.program, **kw)
 
     def frames(self) -> Iterator[Frame]:
-        """The checked sample stream of the final pass (after fit-feed passes, if asked)."""
-        scale: dict[int, float] = {}
-        if self.options.fit_feed:
-            for n in range(1, FIT_PASSES + 1):
-                self.result.passes = n
-                for _ in self._pass(scale, final=False):
-                    pass
-                if not self._over:
-                    break
-                for line, ratio in self._over.items():
-                    scale[line] = scale.get(line, 1.0) * FIT_MARGIN / ratio
-        self.result.slowed = {k: v for k, v in sorted(scale.items()) if v < 1.0}
-        yield from self._pass(scale, final=True)
-
-    def _pass(self, scale: dict[int, float], final: bool) -> Iterator[Frame]:
-        """One pass over the program; a dry pass (not final) only measures fit-feed ratios."""
+        """The checked sample stream of the whole program."""
         m = self.machine
-        warnings: list[str] = []
-        planner = Planner(
-            m, rate_hz=self.options.rate_hz, feed_scale=scale, start=posemap.home_position(m)
-        )
-        track = not final
+        warnings: list[str] = [FIT_FEED_NOTE] if self.options.fit_feed else []
+        planner = Planner(m, rate_hz=self.options.rate_hz, start=self.start)
         checks: _Checks = (
-            _ProcessChecks(m, planner.dt, track)
+            _ProcessChecks(m, planner.dt)
             if self.options.workers > 1
-            else _InlineChecks(m, planner.dt, track)
+            else _InlineChecks(m, planner.dt)
         )
         try:
             for block in planner.samples(self._moves(lambda w: warnings.append(str(w)))):
-                if final or isinstance(checks, _InlineChecks):
-                    feats, d, lengths, pose = map_block(m, block.pos)
-                    checks.update(block.t, block.line, block.pos, (feats, d, lengths, pose))
-                    if final:
-                        yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
-                else:
-                    checks.update(block.t, block.line, block.pos, None)
+                feats, d, lengths, pose = map_block(m, block.pos)
+                checks.update(block.t, block.line, block.pos, (feats, d, lengths, pose))
+                yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
                 if self.progress is not None:
                     self.progress(int(block.line[-1]))
-            spans, stats, limits, over = checks.finish()
+            spans, stats, limits = checks.finish()
         except BaseException:
             checks.close()
             raise
-        self._over = over
-        if final:
-            r = self.result
-            r.spans = spans
-            r.stats = stats
-            r.limits = limits
-            r.warnings = warnings
-            r.duration = planner.duration
-            r.samples = planner.sample_count
+        r = self.result
+        r.spans = spans
+        r.stats = stats
+        r.limits = limits
+        r.warnings = warnings
+        r.duration = planner.duration
+        r.samples = planner.sample_count
+        r.slowed = planner.slowed
+        r.slowed_count = planner.slowed_count
 
     def report(self) -> dict[str, Any]:
         """The JSON summary of the finished job."""
@@ -187,6 +172,7 @@ class Job:
                     "speed_margin": float(lim["speed"] - st.speed_max[i]),
                     "accel_max": float(st.accel_max[i]),
                     "accel_margin": float(lim["accel"] - st.accel_max[i]),
+                    "jerk_max": float(st.jerk_max[i]),
                     "base_angle_max": float(st.base_angle_max[i]),
                     "base_angle_margin": float(lim["base_angle"] - st.base_angle_max[i]),
                     "plate_angle_max": float(st.plate_angle_max[i]),
@@ -217,15 +203,12 @@ class Job:
             "clearance_bound": None if math.isinf(st.clearance_bound) else st.clearance_bound,
             "violations": [s.as_dict() for s in r.spans],
             "warnings": r.warnings,
-            "fit_feed": {
-                "passes": r.passes,
-                "slowed": [
-                    {"line": li, "factor": f, "percent_of_programmed": 100.0 * f}
-                    for li, f in r.slowed.items()
+            "slowed": {
+                "count": r.slowed_count,
+                "lines": [
+                    {"line": li, "percent_of_programmed": pct} for li, pct in r.slowed.items()
                 ],
-            }
-            if self.options.fit_feed
-            else None,
+            },
         }
 
 
@@ -245,8 +228,8 @@ class _Checks:
     def update(self, t: NDArray, line: NDArray, pos: NDArray, mapped: tuple | None) -> None:
         raise NotImplementedError
 
-    def finish(self) -> tuple[list[Span], Stats, dict[str, float], dict[int, float]]:
-        """(spans, stats, limits, per-line fit-feed ratios over 1)."""
+    def finish(self) -> tuple[list[Span], Stats, dict[str, float]]:
+        """(spans, stats, limits)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -254,29 +237,19 @@ class _Checks:
 
 
 class _InlineChecks(_Checks):
-    def __init__(self, m: Machine, dt: float, track: bool, part: str = "all") -> None:
+    def __init__(self, m: Machine, dt: float, part: str = "all") -> None:
         self.m = m
         self.checker = Checker(m, dt, part)
-        self.track = track
-        self.over: dict[int, float] = {}
 
     def update(self, t, line, pos, mapped) -> None:
         if mapped is None:
             mapped = map_block(self.m, pos, with_poses=self.checker.part != "platform")
         feats, d, lengths, pose = mapped
-        ck = self.checker
-        ck.update(t, line, pose, feats, d, lengths)
-        if self.track:
-            r_v = (ck.last_speed / ck.limits["speed"]).max(axis=0)
-            r_a = np.sqrt((ck.last_accel / ck.limits["accel"]).max(axis=0))
-            ratio = np.maximum(r_v, r_a)
-            for k in np.flatnonzero(ratio > 1.0):  # a difference involves this and the last line
-                for li in {int(line[k]), int(line[max(k - 1, 0)])}:
-                    self.over[li] = max(self.over.get(li, 0.0), float(ratio[k]))
+        self.checker.update(t, line, pose, feats, d, lengths)
 
     def finish(self):
         ck = self.checker
-        return ck.finish(), ck.stats, ck.limits, self.over
+        return ck.finish(), ck.stats, ck.limits
 
 
 _SLOTS = 4
@@ -293,7 +266,7 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
     from multiprocessing import shared_memory
 
     shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
-    checks = _InlineChecks(m, dt, False, "platform")
+    checks = _InlineChecks(m, dt, "platform")
     try:
         while True:
             item = inbox.recv()
@@ -318,11 +291,11 @@ class _ProcessChecks(_Checks):
     """Stroke, speed and acceleration here; joint angles, clearance and the condition
     number in a spawned worker, fed through a shared-memory ring of blocks."""
 
-    def __init__(self, m: Machine, dt: float, track: bool) -> None:
+    def __init__(self, m: Machine, dt: float) -> None:
         import multiprocessing as mp
         from multiprocessing import shared_memory
 
-        self.local = _InlineChecks(m, dt, track, "legs")
+        self.local = _InlineChecks(m, dt, "legs")
         self.rows = Planner.CHUNK
         ctx = mp.get_context("spawn")
         self.shm = shared_memory.SharedMemory(create=True, size=_SLOTS * 8 * self.rows * 8)
@@ -372,8 +345,8 @@ class _ProcessChecks(_Checks):
             self._release()
         if status != "ok":
             raise RuntimeError(f"check worker failed: {payload}")
-        spans_p, stats_p, _, _ = payload
-        spans, stats, limits, over = self.local.finish()
+        spans_p, stats_p, _ = payload
+        spans, stats, limits = self.local.finish()
         for name in (
             "condition_max",
             "condition_bound",
@@ -384,7 +357,7 @@ class _ProcessChecks(_Checks):
         ):
             setattr(stats, name, getattr(stats_p, name))
         spans = sorted(spans + spans_p, key=lambda s: (s.t_start, s.quantity, s.leg or 0))
-        return spans, stats, limits, over
+        return spans, stats, limits
 
     def _release(self) -> None:
         if self.shm is not None:

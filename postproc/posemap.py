@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .kernels import euler_from_entries, rotation_entries
 from .machine import Machine
-from .rotation import matrix_from_rpy, rotation_entries
+from .rotation import matrix_from_rpy
 
 
 def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -42,19 +43,9 @@ def poses(machine: Machine, feats: NDArray[np.float64]) -> NDArray[np.float64]:
 
     Pitch is in [-90, 90]; at ±90 (gimbal lock) roll is 0 and yaw carries the turn.
     """
-    f = feats
-    out = np.empty((6, f.shape[1]))
-    out[:3] = f[9:]
-    cp = np.hypot(f[0], f[3])
-    locked = cp < 1e-12
-    out[4] = np.degrees(np.arcsin(np.clip(-f[6], -1.0, 1.0)))
-    roll = np.arctan2(f[7], f[8])
-    yaw = np.arctan2(f[3], f[0])
-    if locked.any():
-        roll[locked] = 0.0
-        yaw[locked] = np.arctan2(-f[1][locked], f[4][locked])
-    out[3] = np.degrees(roll)
-    out[5] = np.degrees(yaw)
+    out = np.empty((6, feats.shape[1]))
+    out[:3] = feats[9:]
+    out[3:] = np.degrees(euler_from_entries(feats))
     return out
 
 

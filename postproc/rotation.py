@@ -10,28 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-
-def rotation_entries(angles_rad: NDArray[np.float64], out: NDArray[np.float64]) -> None:
-    """Fill ``out`` (9, n) with the row-major entries of R for ``angles_rad`` (3, n).
-
-    Structure-of-arrays layout: each entry is one contiguous row, which is what
-    the vectorised kinematics want (no strided access in the hot loop).
-    """
-    c = np.cos(angles_rad)
-    s = np.sin(angles_rad)
-    cr, cp, cy = c
-    sr, sp, sy = s
-    cysp = cy * sp
-    sysp = sy * sp
-    np.multiply(cy, cp, out=out[0])
-    np.subtract(cysp * sr, sy * cr, out=out[1])
-    np.add(cysp * cr, sy * sr, out=out[2])
-    np.multiply(sy, cp, out=out[3])
-    np.add(sysp * sr, cy * cr, out=out[4])
-    np.subtract(sysp * cr, cy * sr, out=out[5])
-    np.negative(sp, out=out[6])
-    np.multiply(cp, sr, out=out[7])
-    np.multiply(cp, cr, out=out[8])
+from .kernels import euler_from_entries, rotation_entries
 
 
 def matrix_from_rpy(rpy_deg: ArrayLike) -> NDArray[np.float64]:
@@ -53,11 +32,5 @@ def rpy_from_matrix(R: ArrayLike) -> NDArray[np.float64]:
     """
     M = np.asarray(R, dtype=np.float64)
     single = M.ndim == 2
-    M = M.reshape(-1, 3, 3)
-    pitch = np.arcsin(np.clip(-M[:, 2, 0], -1.0, 1.0))
-    cp = np.hypot(M[:, 0, 0], M[:, 1, 0])
-    locked = cp < 1e-12
-    roll = np.where(locked, 0.0, np.arctan2(M[:, 2, 1], M[:, 2, 2]))
-    yaw = np.where(locked, np.arctan2(-M[:, 0, 1], M[:, 1, 1]), np.arctan2(M[:, 1, 0], M[:, 0, 0]))
-    out = np.degrees(np.column_stack([roll, pitch, yaw]))
+    out = np.degrees(euler_from_entries(M.reshape(-1, 9).T).T)
     return out[0] if single else out

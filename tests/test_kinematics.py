@@ -222,3 +222,34 @@ def test_leg_distances_hand_case(paper):
     # Legs 1 and 2 come closest at their base joints, 2 R sin(17.5°) apart.
     i = kin.LEG_PAIRS.index((0, 1))
     assert d[i] == pytest.approx(2 * 139.7 * math.sin(math.radians(17.5)), abs=1e-6)
+
+
+def test_leg_derivatives_along_a_path_match_finite_differences(paper):
+    """dq/ds and d²q/ds² of the kernel against central differences of the IK of the mapped
+    poses along a helix that also turns A, B and C (a second computation, by definition)."""
+    from postproc.pipeline import map_block
+    from postproc.trajectory import _leg_derivatives
+
+    def path(s):
+        s = np.asarray(s, dtype=np.float64)
+        return np.column_stack(
+            [
+                20 * np.cos(s / 20),
+                20 * np.sin(s / 20),
+                40 + 0.3 * s,
+                8 * np.sin(s / 15),
+                -5 + 0.2 * s,
+                10 * np.cos(s / 25),
+            ]
+        )
+
+    s = np.linspace(0.0, 60.0, 13)
+    h = 1e-3
+    P = path(s)
+    dP = (path(s + h) - path(s - h)) / (2 * h)
+    ddP = (path(s + h) - 2 * P + path(s - h)) / h**2
+    q1, q2 = _leg_derivatives(paper, P, dP, ddP)
+    legs = [map_block(paper, path(s + k * h))[2] for k in (-1, 0, 1)]
+    np.testing.assert_allclose(q1, (legs[2] - legs[0]) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(q2, (legs[2] - 2 * legs[1] + legs[0]) / h**2, atol=2e-4)
+    assert np.abs(q2).max() > 1e-3  # the case is not trivially flat

@@ -122,22 +122,44 @@ def test_condition_and_clearance_spans_are_exact(paper):
         np.testing.assert_array_equal(flagged, over)
 
 
-def test_fit_feed_keeps_legs_under_their_speed_limit(tmp_path):
+def test_slow_legs_shape_the_feed_and_the_report_names_the_slowed_lines():
     slow = custom_machine(max_speed_mm_s=20.0)
     prog = "G0 X0 Y0 Z50\nG1 Z80 F2400\nG1 X10 F600\nG1 Z50 F2400\nM2\n"
     job, f = run_job(slow, prog)
-    before = job.report()
-    assert any(v["quantity"] == "speed" for v in before["violations"])
-    job, f = run_job(slow, prog, fit_feed=True)
     r = job.report()
     speed = np.abs(np.diff(f["lengths"], axis=0)) / job.dt
-    assert speed.max() <= 20.0
     assert r["fits"] and not r["violations"]
-    slowed = {s["line"]: s["percent_of_programmed"] for s in r["fit_feed"]["slowed"]}
-    assert set(slowed) >= {2, 4} and 3 not in slowed
-    assert all(0 < p < 100 for p in slowed.values())
-    # "just enough": within a few percent of the limit
-    assert speed.max() > 0.9 * 20.0
+    assert 0.97 * 20.0 < speed.max() <= 20.0  # the legs run at their limit, not far under it
+    slowed = {s["line"]: s["percent_of_programmed"] for s in r["slowed"]["lines"]}
+    assert set(slowed) == {2, 4} and r["slowed"]["count"] == 2
+    for line in (2, 4):  # the percentage is the peak speed the samples show over F2400
+        on = f["line"][1:] == line
+        peak = (np.linalg.norm(np.diff(f["pos"][:, :3], axis=0), axis=1)[on]).max() / job.dt
+        assert slowed[line] == pytest.approx(100 * peak / 40.0, abs=0.5)
+    # --fit-feed is a no-op now, with a note
+    job2, f2 = run_job(slow, prog, fit_feed=True)
+    np.testing.assert_array_equal(f2["lengths"], f["lengths"])
+    assert any("--fit-feed is no longer needed" in w for w in job2.report()["warnings"])
+
+
+def test_the_job_starts_at_home_and_moves_only_the_axes_it_names(paper):
+    prog = "G1 X20 F600\nG1 Y10\nG2 X0 Y0 I-10 J-5\nG0 X-5\nM2\n"
+    _, f = run_job(paper, prog)
+    home = posemap.home_position(paper)
+    assert home[2] == 50.0
+    np.testing.assert_array_equal(f["pos"][:, 2], home[2])  # Z never named: never moved
+    np.testing.assert_array_equal(f["pos"][:, 3:], 0.0)
+    np.testing.assert_allclose(f["pose"][0], paper.home, atol=1e-12)  # the bed starts at home
+    assert f["pos"][:, 0].max() == pytest.approx(10 + math.hypot(10, 5))  # the arc's rim
+
+
+def test_parse_starts_at_zero_unless_given_a_machine(tmp_path, capsys):
+    prog = tmp_path / "p.ngc"
+    prog.write_text("G1 X20 F600\n")
+    for extra, z in (([], 0.0), (["--machine", "paper"], 50.0)):
+        assert main(["parse", str(prog), *extra]) == 0
+        move = json.loads(capsys.readouterr().out.splitlines()[0])
+        assert move["end"] == [20.0, 0.0, z, 0.0, 0.0, 0.0]
 
 
 def test_cli_outputs_round_trip_and_exit_codes(tmp_path, paper):
@@ -217,7 +239,7 @@ def test_two_processes_give_the_same_report(paper, tmp_path):
     data = tomllib.loads(paper.to_toml())  # limits inside the path's range: violations of each kind
     data["control"]["max_condition"] = 0.5 * (r["condition_max"] + 20.2)
     data["legs"]["diameter_mm"] = r["clearance_min"] + 0.2
-    data["legs"]["max_speed_mm_s"] = 0.9 * max(g["speed_max"] for g in r["legs"])
+    data["legs"]["stroke_mm"] = max(g["length_max"] for g in r["legs"]) - paper.retracted - 0.5
     tight = machine.from_dict(data)
     reports = []
     for workers in (1, 2):
@@ -226,5 +248,5 @@ def test_two_processes_give_the_same_report(paper, tmp_path):
         reports.append((job.report(), lengths))
     (one, l1), (two, l2) = reports
     np.testing.assert_array_equal(l1, l2)
-    assert {v["quantity"] for v in one["violations"]} >= {"condition", "clearance", "speed"}
+    assert {v["quantity"] for v in one["violations"]} >= {"condition", "clearance", "length"}
     assert one == two

@@ -1,5 +1,6 @@
-"""The planner against hand-derived profiles and its own buffering."""
+"""The planner against hand-derived profiles, the programmed geometry and its own buffering."""
 
+import itertools
 import math
 
 import numpy as np
@@ -7,7 +8,7 @@ import pytest
 
 from postproc import machine
 from postproc.gcode import parse_text
-from postproc.trajectory import Planner
+from postproc.trajectory import PLAN_MARGIN, Planner
 
 
 @pytest.fixture(scope="module")
@@ -15,65 +16,109 @@ def m():
     return machine.load("paper")
 
 
-def sample(m, text, **kw):
-    planner = Planner(m, **kw)
-    blocks = list(planner.samples(parse_text(text)))
+def sample(m, text, start=None, **kw):
+    planner = Planner(m, start=start, **kw)
+    blocks = list(planner.samples(parse_text(text, position=start)))
     t = np.concatenate([b.t for b in blocks])
     pos = np.concatenate([b.pos for b in blocks])
     line = np.concatenate([b.line for b in blocks])
     return planner, t, pos, line
 
 
+def to_segments(points, segments):
+    """Least distance (n,) from points (n, 3) to any of the segments [(a, b), ...]."""
+    best = np.full(len(points), np.inf)
+    for a, b in segments:
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        ab = b - a
+        t = np.clip((points - a) @ ab / (ab @ ab), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
+    return best
+
+
 def test_straight_feed_ramps_cruises_and_takes_the_right_time(m):
     planner, t, pos, _ = sample(m, "G1 X100 F600\n")
-    v, a = 600 / 60, m.spec.motion.max_accel_mm_s2
+    v, a = 600 / 60, m.spec.motion.max_accel_mm_s2 * PLAN_MARGIN
     expected = 2 * v / a + (100 - v * v / a) / v  # two ramps of v/a s and v²/2a mm, then cruise
-    assert planner.duration == pytest.approx(expected, abs=1e-12)
+    # the grid resolves the ramps to a few per mille of their time
+    assert planner.duration == pytest.approx(expected, abs=0.02 * 2 * v / a)
     speed = np.diff(pos[:, 0]) / planner.dt
-    ramp = math.ceil(v / a / planner.dt) + 1
-    np.testing.assert_allclose(speed[ramp:-ramp], v, atol=1e-9)
-    assert speed.max() <= v + 1e-9
-    assert np.all(np.abs(np.diff(speed)) / planner.dt <= a + 1e-6)
+    ramp = math.ceil(v / a / planner.dt) + 2
+    np.testing.assert_allclose(speed[ramp:-ramp], v, rtol=1e-9)
+    assert speed.max() <= v * (1 + 1e-9)
+    assert np.all(np.abs(np.diff(speed)) / planner.dt <= a * (1 + 1e-9))
     assert pos[-1, 0] == 100.0 and t[-1] >= planner.duration
     np.testing.assert_allclose(np.diff(t), planner.dt)
 
 
 def test_arc_samples_lie_on_the_circle_and_helix(m):
-    _, _, pos, line = sample(m, "G0 X10 Y0 Z0\nG3 X-10 Y0 Z-4 I-10 J0 F300\nG2 X10 Y0 R10 P2\n")
-    for ln, centre in ((2, (0.0, 0.0)), (3, (0.0, 0.0))):
+    _, _, pos, line = sample(
+        m, "G61.1\nG0 X10 Y0 Z0\nG3 X-10 Y0 Z-4 I-10 J0 F300\nG2 X10 Y0 R10 P2\n"
+    )
+    for ln in (3, 4):
         on = line == ln
-        r = np.hypot(pos[on, 0] - centre[0], pos[on, 1] - centre[1])
-        np.testing.assert_allclose(r, 10.0, atol=1e-9)
-    on = line == 2
+        np.testing.assert_allclose(np.hypot(pos[on, 0], pos[on, 1]), 10.0, atol=1e-9)
+    on = line == 3
     angle = np.unwrap(np.arctan2(pos[on, 1], pos[on, 0]))
     # helix: Z falls linearly with the swept angle, 4 mm over π
     np.testing.assert_allclose(pos[on, 2], -4.0 * angle / math.pi, atol=1e-9)
 
 
-def test_exact_stop_halts_at_corners_and_blending_does_not(m):
-    def slowest_mid_path_speed(prefix):
-        planner, _, pos, _ = sample(m, prefix + "G1 X20 F1200\nG1 Y20\n")
-        speed = np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1) / planner.dt
-        inner = speed[len(speed) // 4 : 3 * len(speed) // 4]
-        return inner.min()
+@pytest.mark.parametrize("tol", [0.01, 0.05, 0.5])
+def test_corner_blends_stay_within_the_tolerance_and_never_stop(m, tol):
+    corners = [(0, 0, 0), (20, 0, 0), (20, 20, 0), (5, 5, 0), (5, 30, 0)]
+    text = f"G64 P{tol}\nG1 X20 F1200\nG1 Y20\nG1 X5 Y5\nG1 Y30\n"
+    planner, _t, pos, _ = sample(m, text)
+    dev = to_segments(pos[:, :3], list(itertools.pairwise(corners)))
+    assert dev.max() <= tol
+    assert dev.max() >= 0.5 * tol  # the blends use their room: not a stop in disguise
+    speed = np.linalg.norm(np.diff(pos[:, :3], axis=0), axis=1) / planner.dt
+    k = [int(np.argmin(np.linalg.norm(pos[:, :3] - c, axis=1))) for c in corners[1:-1]]
+    assert min(speed[i] for i in k) > 1.0  # through every corner at speed
+    # per axis, acceleration within the limit: no velocity step anywhere
+    acc = np.abs(np.diff(pos[:, :3], 2, axis=0)) / planner.dt**2
+    assert acc.max() <= m.spec.motion.max_accel_mm_s2
 
-    a, dt = m.spec.motion.max_accel_mm_s2, m.cycle_s
-    assert slowest_mid_path_speed("G61\n") <= a * dt  # comes to rest at the corner
-    # G64: grbl's junction speed for a 90° corner, v² = a δ sin(θ/2) / (1 − sin(θ/2))
-    s = math.sqrt(0.5)
-    v_corner = math.sqrt(a * 0.05 * s / (1 - s))
-    assert slowest_mid_path_speed("G64 P0.05\n") == pytest.approx(v_corner, abs=a * dt)
+
+def test_exact_modes_stop_at_corners(m):
+    for mode in ("G61", "G61.1"):
+        planner, _, pos, _ = sample(m, mode + "\nG1 X20 F1200\nG1 Y20\n")
+        a, dt = m.spec.motion.max_accel_mm_s2, planner.dt
+        k = int(np.argmin(np.linalg.norm(pos[:, :3] - (20, 0, 0), axis=1)))
+        # at rest on the corner between two samples: within a cycle's travel from rest
+        assert np.linalg.norm(pos[k, :3] - (20, 0, 0)) <= 0.5 * a * dt**2
+        assert np.linalg.norm(pos[k + 1, :3] - pos[k, :3]) <= a * dt**2
+        assert (
+            to_segments(pos[:, :3], [((0, 0, 0), (20, 0, 0)), ((20, 0, 0), (20, 20, 0))]).max()
+            < 1e-9
+        )
 
 
-def test_the_path_passes_through_every_programmed_point(m):
-    text = "G1 X5 Y1 F900\nG1 X9 Y-2\nG2 X13 Y-2 I2 J0\nG1 X13 Y4 Z1\nG0 X0 Y0 Z0\n"
-    planner = Planner(m)
-    points = [(5, 1, 0), (9, -2, 0), (13, -2, 0), (13, 4, 1), (0, 0, 0)]
-    _, _t, pos, _ = sample(m, text)
-    for p in points:
-        d = np.min(np.linalg.norm(pos[:, :3] - np.array(p), axis=1))
-        assert d <= 50 * planner.dt  # sampled near every point at up to 50 mm/s
-    assert tuple(pos[-1, :3]) == (0.0, 0.0, 0.0)
+@pytest.mark.parametrize(
+    "text",
+    [
+        "G1 X40 F1500\n",
+        "G2 X20 Y0 I10 J0 F1500\n",
+        "G64 P0.02\nG1 X20 F1500\nG3 X40 Y0 I10 J0\nG1 Y-15 A10\n",
+    ],
+    ids=["line", "arc", "line-arc-corner"],
+)
+def test_same_duration_and_bounded_differences_at_every_rate(m, text):
+    from postproc import posemap
+    from postproc.pipeline import map_block
+
+    home = posemap.home_position(m)
+    durations = []
+    for rate in (250, 4000):
+        planner, _, pos, _ = sample(m, text, start=home, rate_hz=rate)
+        durations.append((planner.duration, planner.dt))
+        lengths = map_block(m, pos)[2]
+        v = np.abs(np.diff(lengths, axis=1)) / planner.dt
+        a = np.abs(np.diff(lengths, 2, axis=1)) / planner.dt**2
+        assert v.max() <= m.spec.legs.max_speed_mm_s
+        assert a.max() <= m.spec.legs.max_accel_mm_s2
+    (d1, dt1), (d2, _dt2) = durations
+    assert abs(d1 - d2) <= dt1
 
 
 def test_buffering_does_not_change_the_path(m, monkeypatch):
@@ -83,13 +128,15 @@ def test_buffering_does_not_change_the_path(m, monkeypatch):
         x, y = rng.uniform(-30, 30, 2)
         lines.append(f"G1 X{x:.3f} Y{y:.3f} F{rng.integers(300, 2500)}")
     text = "\n".join(lines) + "\n"
-    _, t_ref, p_ref, l_ref = sample(m, text)
+    ref, t_ref, p_ref, l_ref = sample(m, text)
     monkeypatch.setattr(Planner, "BUFFER", 7)
     monkeypatch.setattr(Planner, "CHUNK", 13)
-    _, t, p, line = sample(m, text)
+    small, t, p, line = sample(m, text)
+    assert small.duration == pytest.approx(ref.duration, rel=1e-9)
     np.testing.assert_array_equal(t, t_ref)
-    np.testing.assert_array_equal(line, l_ref)
-    np.testing.assert_allclose(p, p_ref, atol=1e-9)
+    np.testing.assert_allclose(p, p_ref, atol=1e-6)
+    # a sample that lands on a line boundary may fall either side of it by rounding
+    assert np.mean(line == l_ref) > 0.9999
 
 
 def test_dwell_holds_and_stops_stop(m):
@@ -104,14 +151,16 @@ def test_dwell_holds_and_stops_stop(m):
 
 def test_inverse_time_and_rotary_interpolation(m):
     planner, _t, pos, _line = sample(m, "G93 G1 X10 A20 F6\n")  # 1/6 min = 10 s
-    assert planner.duration == pytest.approx(10.0)
+    assert planner.duration == pytest.approx(10.0, rel=1e-3)
     moving = (pos[:, 0] > 0) & (pos[:, 0] < 10)
     np.testing.assert_allclose(pos[moving, 3], 2.0 * pos[moving, 0], atol=1e-9)
 
 
-def test_rates_and_limits(m):
+def test_rapids_and_feed_caps(m):
     planner, *_ = sample(m, "G1 X1 F100\n", rate_hz=1000)
     assert planner.dt == 1e-3
-    slow, *_ = sample(m, "G0 X300\n")
+    fast, _, pos, _ = sample(m, "G0 X300\n")
     v = m.spec.motion.rapid_mm_min / 60
-    assert slow.duration == pytest.approx(300 / v + v / m.spec.motion.max_accel_mm_s2)
+    a = m.spec.motion.max_accel_mm_s2 * PLAN_MARGIN
+    assert fast.duration == pytest.approx(300 / v + v / a, rel=1e-3)
+    assert np.diff(pos[:, 0]).max() / fast.dt <= v * (1 + 1e-9)

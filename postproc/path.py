@@ -1,0 +1,530 @@
+"""The geometric path: canonical moves become pieces (lines, arcs, corner blends).
+
+Every piece is parameterised by ``s``, arc length in the weighted metric
+ds² = dx² + dy² + dz² + k²·(da² + db² + dc²), where k (mm per deg, the plate
+radius × π/180) lets the rotary axes count at the plate's rim. A move of the
+rotary axes alone thus has a length too, and corners between any two moves are
+treated alike. ``P(s)`` is the machine position (x, y, z in mm, a, b, c in deg);
+:func:`evaluate` gives P and its first two derivatives along s.
+
+Corners. Where a move ends under G64 and the next one does not continue along
+its tangent, the corner is cut: both moves are trimmed by the same distance d
+and a quintic blend joins the trim points, matching position, tangent and
+curvature of both moves (so the path is C² in s: no velocity step and no
+acceleration step from geometry). d is the largest value, at most half of
+either move, for which every point of the blend stays within the tolerance
+(G64 P, else ``motion.blend_tolerance_mm``) of the programmed path, the
+deviation measured in the weighted metric. G61 stops at every corner that is not
+tangent, G61.1 at every corner, and so do dwells and program stops; arcs stay
+on their circle or helix and untrimmed programmed points are passed exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .canon import PathControl
+from .compiled import compiled
+
+KIND_LINE, KIND_ARC, KIND_BLEND, KIND_HOLD = 0, 1, 2, 3
+PLANE_AXES = {"XY": (0, 1, 2), "ZX": (2, 0, 1), "YZ": (1, 2, 0)}
+PLANE_CODE = {"XY": 0, "ZX": 1, "YZ": 2}
+AXES_OF = np.array([PLANE_AXES[p] for p in ("XY", "ZX", "YZ")])
+BLEND_TENSION = 0.8
+"""The blend's end tangents are 0.8·(2d) long: the least peak curvature for a given
+deviation over turns of 10°-135° (measured; the curve is then close to unit speed)."""
+BLEND_SAMPLES = 33
+"""Points of each blend checked against the tolerance."""
+TOLERANCE_SAFETY = 0.98
+"""Blends aim this far inside the tolerance, for the points between the checked ones."""
+STRAIGHT = 1e-9
+"""Turns (1 − cos) below this are tangent: no blend, no stop."""
+REVERSAL = -0.9995
+"""Turns sharper than about 178° stop instead of blending."""
+_EPS = 1e-9
+
+
+class MoveRows:
+    """Raw move fields appended per canonical move: flat lists, cheap in the move loop.
+
+    Each row runs from the previous row's end (``start`` for the first) to its own end.
+    ``path`` indexes the distinct path-control modes (−1 for holds); arc parameters are
+    kept for arc rows only, with their row numbers.
+    """
+
+    def __init__(self, start: tuple) -> None:
+        self.start = start
+        self.kind: list[int] = []
+        self.end: list[float] = []  # six values per row
+        self.line: list[int] = []
+        self.speed: list[float] = []  # mm/s (deg/s); −T for a G93 move of T s; nan: rapid
+        self.path: list[int] = []
+        self.hold: list[float] = []
+        self.arc_rows: list[int] = []
+        self.arc: list[tuple] = []  # (plane code, centre a, centre b, sign, turns)
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+
+@dataclass
+class Pieces:
+    """Path pieces, structure of arrays; piece i is used over s in [s0[i], s1[i]].
+
+    Lines: P(s) = p0 + (s/length)·d. Arcs: angle θ0 + σ·sweep, radius r0 + σ·dr about
+    (ca, cb) in their plane, the other coordinates p0 + σ·d, σ = s/length. Blends:
+    P = Σ coef[j]·u^j with u = s/length. Holds have no extent and last ``hold`` s.
+    ``line_a`` is the line of the first half of a piece, ``line_b`` of the second;
+    ``feed`` caps the xyz speed and ``feed_rot`` the a, b, c speed (mm/s, deg/s);
+    ``turn`` is how far the tangent turns along the whole piece (rad: an arc's sweep,
+    a blend's corner). ``programmed`` is the feed the program asked for (mm/s, or deg/s for a, b, c
+    alone; NaN for rapids and holds); ``stop`` says the motion must be at rest at
+    the piece's end.
+    """
+
+    kind: NDArray[np.int64]
+    s0: NDArray[np.float64]
+    s1: NDArray[np.float64]
+    length: NDArray[np.float64]
+    p0: NDArray[np.float64]
+    d: NDArray[np.float64]
+    arc: NDArray[np.float64]
+    coef: NDArray[np.float64]
+    line_a: NDArray[np.int64]
+    line_b: NDArray[np.int64]
+    feed: NDArray[np.float64]
+    feed_rot: NDArray[np.float64]
+    programmed: NDArray[np.float64]
+    turn: NDArray[np.float64]
+    hold: NDArray[np.float64]
+    stop: NDArray[np.bool_]
+    done: NDArray[np.int64]
+    """Leading grid intervals of the piece already planned (a piece split between buffers
+    keeps its grid, so buffering never changes the plan)."""
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    def take(self, idx: NDArray[np.int64] | slice) -> Pieces:
+        """The pieces at ``idx`` (copies)."""
+        return Pieces(**{k: np.array(v[idx]) for k, v in self.__dict__.items()})
+
+    @staticmethod
+    def concat(parts: list[Pieces]) -> Pieces:
+        """One run of pieces from several, in order."""
+        return Pieces(
+            **{k: np.concatenate([getattr(p, k) for p in parts]) for k in Pieces.__annotations__}
+        )
+
+
+def evaluate(
+    pc: Pieces, idx: NDArray[np.int64], s: NDArray[np.float64], order: int = 2
+) -> tuple[NDArray[np.float64], ...]:
+    """P (n, 6) and, up to ``order``, dP/ds and d²P/ds² at local parameters s of pieces idx."""
+    n = len(idx)
+    kind = pc.kind[idx]
+    L = pc.length[idx]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sig = np.where(L > 0, s / L, 0.0)
+    P = pc.p0[idx] + sig[:, None] * pc.d[idx]
+    out = [P]
+    if order >= 1:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dP = np.where(L[:, None] > 0, pc.d[idx] / L[:, None], 0.0)
+        out.append(dP)
+    if order >= 2:
+        out.append(np.zeros((n, 6)))
+    arcs = np.flatnonzero(kind == KIND_ARC)
+    if len(arcs):
+        g = pc.arc[idx[arcs]]
+        f = sig[arcs]
+        la = L[arcs]
+        sweep, dr = g[:, 6], g[:, 4]
+        th = g[:, 5] + f * sweep
+        r = g[:, 3] + f * dr
+        c, sn = np.cos(th), np.sin(th)
+        ax = AXES_OF[g[:, 0].astype(np.int64)]
+        P[arcs, ax[:, 0]] = g[:, 1] + r * c
+        P[arcs, ax[:, 1]] = g[:, 2] + r * sn
+        if order >= 1:
+            out[1][arcs, ax[:, 0]] = (dr * c - r * sn * sweep) / la
+            out[1][arcs, ax[:, 1]] = (dr * sn + r * c * sweep) / la
+        if order >= 2:
+            out[2][arcs, ax[:, 0]] = (-2 * dr * sn * sweep - r * c * sweep**2) / la**2
+            out[2][arcs, ax[:, 1]] = (2 * dr * c * sweep - r * sn * sweep**2) / la**2
+    blends = np.flatnonzero(kind == KIND_BLEND)
+    if len(blends):
+        C = pc.coef[idx[blends]]  # (m, 6 powers, 6 axes)
+        u = sig[blends][:, None]
+        lb = L[blends][:, None]
+        P[blends] = C[:, 0] + u * (
+            C[:, 1] + u * (C[:, 2] + u * (C[:, 3] + u * (C[:, 4] + u * C[:, 5])))
+        )
+        if order >= 1:
+            du = C[:, 1] + u * (
+                2 * C[:, 2] + u * (3 * C[:, 3] + u * (4 * C[:, 4] + u * 5 * C[:, 5]))
+            )
+            out[1][blends] = du / lb
+        if order >= 2:
+            ddu = 2 * C[:, 2] + u * (6 * C[:, 3] + u * (12 * C[:, 4] + u * 20 * C[:, 5]))
+            out[2][blends] = ddu / lb**2
+    return tuple(out)
+
+
+def quintic(
+    A: NDArray, dA: NDArray, ddA: NDArray, B: NDArray, dB: NDArray, ddB: NDArray, lam: NDArray
+) -> NDArray[np.float64]:
+    """Coefficients (m, 6, 6) of the quintics in u ∈ [0, 1] with s = λ·u that match
+    position, first and second s-derivatives at both ends (A at u = 0, B at u = 1)."""
+    lam = lam[:, None]
+    c0, c1, c2 = A, dA * lam, 0.5 * ddA * lam**2
+    D = B - (c0 + c1 + c2)
+    V = dB * lam - (c1 + 2 * c2)
+    W = ddB * lam**2 - 2 * c2
+    c3 = 10 * D - 4 * V + 0.5 * W
+    c4 = -15 * D + 7 * V - W
+    c5 = 6 * D - 3 * V + 0.5 * W
+    return np.stack([c0, c1, c2, c3, c4, c5], axis=1)
+
+
+@compiled()
+def _to_polyline(pt, prog, c, w):  # pragma: no cover - compiled
+    """Weighted distance from point ``pt`` to the polyline prog[c] (k, 6)."""
+    best = 1e300
+    for j in range(prog.shape[1] - 1):
+        dd = 0.0
+        dq = 0.0
+        for a in range(6):
+            e = (prog[c, j + 1, a] - prog[c, j, a]) * w[a]
+            dd += e * e
+            dq += e * (pt[a] - prog[c, j, a] * w[a])
+        t = 0.0 if dd <= 0.0 else min(max(dq / dd, 0.0), 1.0)
+        r2 = 0.0
+        for a in range(6):
+            e = pt[a] - (prog[c, j, a] + t * (prog[c, j + 1, a] - prog[c, j, a])) * w[a]
+            r2 += e * e
+        best = min(best, math.sqrt(r2))
+    return best
+
+
+@compiled()
+def _deviation(coef, w, prog1, prog2, sag1, sag2):  # pragma: no cover - compiled
+    """Largest weighted distance from each blend to the programmed path it replaces.
+
+    ``prog1``/``prog2`` (m, k, 6) are points along the two replaced portions; the
+    distance to a portion is bounded above by the distance to the polyline through
+    them plus ``sag`` (how far the portion can bulge from that polyline).
+    """
+    m = coef.shape[0]
+    out = np.zeros(m)
+    pt = np.empty(6)
+    for c in range(m):
+        worst = 0.0
+        for k in range(BLEND_SAMPLES):
+            u = k / (BLEND_SAMPLES - 1)
+            for a in range(6):
+                acc = coef[c, 5, a]
+                for j in range(4, -1, -1):
+                    acc = acc * u + coef[c, j, a]
+                pt[a] = acc * w[a]
+            best = min(
+                _to_polyline(pt, prog1, c, w) + sag1[c], _to_polyline(pt, prog2, c, w) + sag2[c]
+            )
+            if best > worst:
+                worst = best
+        out[c] = worst
+    return out
+
+
+class PathBuilder:
+    """Canonical-move rows in, path pieces out, buffer by buffer.
+
+    The last motion of a buffer is held back until the next buffer shows the corner
+    at its end. ``limits`` supplies the feeds and the weighting; ``modes`` is the
+    planner's list of path-control modes (indexed by ``MoveRows.path``).
+    """
+
+    def __init__(self, limits, modes: dict[PathControl, int]) -> None:
+        self.lim = limits
+        self.modes = modes
+        self.weight = np.array([1.0, 1.0, 1.0] + [limits.rot_scale] * 3)
+        self.carry: dict[str, NDArray] | None = None
+        self.carry_trim = 0.0
+
+    def feed(self, rows: MoveRows, final: bool) -> Pieces | None:
+        """Pieces for the rows (with the held-back move in front); None when nothing is ready."""
+        mv = self._moves(rows) if len(rows) else None
+        if self.carry is not None:
+            mv = (
+                self.carry
+                if mv is None
+                else {k: np.concatenate([self.carry[k], mv[k]]) for k in mv}
+            )
+        if mv is None:
+            return None
+        n = len(mv["kind"])
+        trim_in = np.zeros(n)
+        trim_in[0] = self.carry_trim
+        trim_out = np.zeros(n)
+        stop = mv["stop_mode"].copy()
+        ncorner = n - 1
+        blend = None
+        if ncorner > 0:
+            blend, d, stops = self._corners(mv)
+            trim_out[:-1] = d
+            trim_in[1:] = d
+            stop[:-1] |= stops
+        keep = n if final else n - 1
+        if not final and mv["kind"][-1] == KIND_HOLD:
+            keep = n  # a hold has no corner to wait for
+        self.carry = None if keep == n else {k: v[keep:] for k, v in mv.items()}
+        self.carry_trim = float(trim_in[keep]) if keep < n else 0.0
+        if final:
+            stop[-1] = True
+        return self._assemble(mv, keep, trim_in, trim_out, stop, blend)
+
+    # -- moves -----------------------------------------------------------------------
+
+    def _moves(self, rows: MoveRows) -> dict[str, NDArray]:
+        """Per-move geometry: length, end tangents and curvatures, feeds, modes."""
+        lim = self.lim
+        kind = np.array(rows.kind, dtype=np.int64)
+        n = len(kind)
+        p1 = np.array(rows.end, dtype=np.float64).reshape(n, 6)
+        p0 = np.empty_like(p1)
+        p0[0] = rows.start
+        p0[1:] = p1[:-1]
+        d = p1 - p0
+        arc = np.zeros((n, 7))
+        wd = d * self.weight
+        length = np.sqrt(np.einsum("ij,ij->i", wd, wd))
+        if rows.arc_rows:
+            ia = np.array(rows.arc_rows, dtype=np.int64)
+            a_raw = np.array(rows.arc, dtype=np.float64)
+            ax = AXES_OF[a_raw[:, 0].astype(np.int64)]
+            ca, cb, sign, turns = a_raw[:, 1], a_raw[:, 2], a_raw[:, 3], a_raw[:, 4]
+            sa = p0[ia, ax[:, 0]] - ca
+            sb = p0[ia, ax[:, 1]] - cb
+            ea = p1[ia, ax[:, 0]] - ca
+            eb = p1[ia, ax[:, 1]] - cb
+            r0, r1 = np.hypot(sa, sb), np.hypot(ea, eb)
+            th0 = np.arctan2(sb, sa)
+            sweep = np.mod(sign * (np.arctan2(eb, ea) - th0), 2 * np.pi)
+            same = np.hypot(ea - sa, eb - sb) < _EPS
+            sweep = np.where(same | (sweep < 1e-12), 2 * np.pi, sweep) + 2 * np.pi * (turns - 1)
+            sweep *= sign
+            arc[ia] = np.column_stack([a_raw[:, 0], ca, cb, r0, r1 - r0, th0, sweep])
+            d[ia, ax[:, 0]] = 0.0  # the in-plane motion comes from the angle
+            d[ia, ax[:, 1]] = 0.0
+            rest = d[ia] * self.weight
+            planar = np.abs(sweep) * 0.5 * (r0 + r1)
+            length[ia] = np.sqrt(planar**2 + np.einsum("ij,ij->i", rest, rest))
+        hold = kind == KIND_HOLD
+        length[hold] = 0.0
+        xyz = np.linalg.norm(d[:, :3], axis=1)
+        xyz[kind == KIND_ARC] = 1.0  # arcs always move in their plane
+        pure_rot = (xyz < _EPS) & ~hold
+        speed = np.array(rows.speed, dtype=np.float64)
+        rapid = np.isnan(speed)
+        span = np.where(pure_rot, np.linalg.norm(d[:, 3:], axis=1), xyz)  # in the feed's units
+        if rows.arc_rows:
+            g = arc[ia]
+            span[ia] = np.hypot(np.abs(g[:, 6]) * (g[:, 3] + 0.5 * g[:, 4]), d[ia, ax[:, 2]])
+        own = np.where(speed < 0, self._inverse_time(d, span, -speed, kind), speed)
+        feed = np.where(rapid, lim.rapid, np.minimum(own, lim.max_feed))
+        feed_rot = np.where(rapid, lim.rapid_rot, np.where(pure_rot, own, np.inf))
+        feed = np.where(pure_rot, np.inf, feed)
+        modes = list(self.modes)
+        path = np.array(rows.path, dtype=np.int64)
+        mode_code = np.array([{"G61": 1, "G61.1": 2}.get(p.mode, 0) for p in modes] + [2])[path]
+        tol = np.array(
+            [self.lim.tolerance if p.tolerance is None else p.tolerance for p in modes] + [0.0]
+        )[path]
+        mv = {
+            "kind": kind,
+            "p0": p0,
+            "d": d,
+            "arc": arc,
+            "length": length,
+            "line": np.array(rows.line, dtype=np.int64),
+            "feed": np.where(hold, 0.0, feed),
+            "feed_rot": np.where(hold, 0.0, feed_rot),
+            "programmed": np.where(rapid | hold, np.nan, own),
+            "hold": np.array(rows.hold, dtype=np.float64),
+            "mode": mode_code,
+            "tol": tol,
+            "stop_mode": (mode_code == 2) | hold,
+        }
+        return mv
+
+    def _inverse_time(self, d, span, T, kind) -> NDArray[np.float64]:
+        """G93: the cruise speed that covers each move in its programmed time T from rest
+        to rest at the path acceleration, v = (aT − √(a²T² − 4aL))/2 (the fastest
+        triangle when T is too short for that)."""
+        lim = self.lim
+        axis = np.array([lim.accel] * 3 + [lim.accel_rot] * 3)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            per_axis = np.where(np.abs(d) > 0, axis * span[:, None] / np.abs(d), np.inf)
+            a = per_axis.min(axis=1)
+            a = np.where(kind == KIND_ARC, lim.accel * math.sqrt(3) / 2, a)
+            disc = (a * T) ** 2 - 4 * a * span
+            return np.where(
+                disc >= 0, (a * T - np.sqrt(np.maximum(disc, 0))) / 2, np.sqrt(a * span)
+            )
+
+    def _ends(self, mv: dict[str, NDArray], idx: NDArray, s: NDArray) -> tuple:
+        pc = _as_pieces(mv, idx)
+        return evaluate(pc, np.arange(len(idx)), s)
+
+    def _corners(self, mv: dict[str, NDArray]):
+        """Blend trims d (n−1,) at every corner, stops where no blend can be made, and
+        the blends' quintics (rows of the corners that have one)."""
+        kind, L = mv["kind"], mv["length"]
+        i0 = np.arange(len(kind) - 1)
+        i1 = i0 + 1
+        moving = (kind[i0] != KIND_HOLD) & (kind[i1] != KIND_HOLD) & (L[i0] > 0) & (L[i1] > 0)
+        w = self.weight
+        _, t_out, _ = self._ends(mv, i0, L[i0])
+        _, t_in, _ = self._ends(mv, i1, np.zeros(len(i1)))
+        wo, wi = t_out * w, t_in * w
+        cos = np.einsum("ij,ij->i", wo, wi) / np.maximum(
+            np.linalg.norm(wo, axis=1) * np.linalg.norm(wi, axis=1), 1e-300
+        )
+        tangent = moving & (cos >= 1.0 - STRAIGHT)
+        mode = mv["mode"][i0]
+        tol = mv["tol"][i0]
+        want = moving & ~tangent & (mode == 0) & (tol > 0) & (cos > REVERSAL)
+        d = np.zeros(len(i0))
+        stops = ~moving | (mode == 2) | (~tangent & ~want)
+        if not want.any():
+            return None, d, stops
+        c = np.flatnonzero(want)
+        # half of each move, less what the corner at its other end already took
+        room = np.minimum(0.5 * L[c], L[c + 1] * 0.5)
+        dd = room.copy()
+        target = tol[c] * TOLERANCE_SAFETY
+        ok = np.zeros(len(c), dtype=bool)
+        coef = np.zeros((len(c), 6, 6))
+        for _ in range(12):
+            todo = np.flatnonzero(~ok)
+            if not len(todo):
+                break
+            dev, cf = self._blend_deviation(mv, c[todo], dd[todo])
+            coef[todo] = cf
+            good = dev <= target[todo]
+            ok[todo[good]] = True
+            bad = todo[~good]
+            if len(bad):
+                linear = (kind[c[bad]] == KIND_LINE) & (kind[c[bad] + 1] == KIND_LINE)
+                ratio = target[bad] / np.maximum(dev[~good], 1e-300)
+                # line-line corners scale exactly; with arcs the deviation is nearly linear
+                dd[bad] *= np.where(linear, ratio * (1 - 1e-9), np.minimum(ratio, 0.9) * 0.95)
+        failed = ~ok
+        if failed.any():
+            dd[failed] = 0.0
+            stops[c[failed]] = True
+        d[c] = dd
+        keep = ok
+        turn = np.arccos(np.clip(cos[c[keep]], -1.0, 1.0))
+        return (c[keep], dd[keep], coef[keep], turn), d, stops
+
+    def _blend_deviation(self, mv, c: NDArray, dd: NDArray) -> tuple[NDArray, NDArray]:
+        """Deviation of the blends with trims ``dd`` at corners c, and their quintics."""
+        L = mv["length"]
+        A, dA, ddA = self._ends(mv, c, L[c] - dd)
+        B, dB, ddB = self._ends(mv, c + 1, dd)
+        coef = quintic(A, dA, ddA, B, dB, ddB, 2 * BLEND_TENSION * dd)
+        k = 9
+        f = np.linspace(0.0, 1.0, k)
+        s1 = (L[c] - dd)[:, None] + f[None] * dd[:, None]
+        s2 = f[None] * dd[:, None]
+        pa = _as_pieces(mv, c)
+        pb = _as_pieces(mv, c + 1)
+        reps = np.repeat(np.arange(len(c)), k)
+        prog1 = evaluate(pa, reps, s1.ravel(), 0)[0].reshape(len(c), k, 6)
+        prog2 = evaluate(pb, reps, s2.ravel(), 0)[0].reshape(len(c), k, 6)
+        sag1 = self._sagitta(mv, c, dd / (k - 1))
+        sag2 = self._sagitta(mv, c + 1, dd / (k - 1))
+        dev = _deviation(coef, self.weight, prog1, prog2, sag1, sag2)
+        return dev, coef
+
+    def _sagitta(self, mv, idx: NDArray, step: NDArray) -> NDArray:
+        """How far an arc can bulge from a chord of ``step`` length: r·(1 − cos(φ/2))."""
+        sag = np.zeros(len(idx))
+        arcs = mv["kind"][idx] == KIND_ARC
+        if arcs.any():
+            g = mv["arc"][idx[arcs]]
+            r = np.maximum(g[:, 3], g[:, 3] + g[:, 4])
+            phi = np.abs(g[:, 6]) * step[arcs] / mv["length"][idx[arcs]]
+            sag[arcs] = r * (1 - np.cos(np.minimum(phi, np.pi) / 2)) + np.abs(g[:, 4]) * phi
+        return sag
+
+    def _assemble(self, mv, keep, trim_in, trim_out, stop, blend) -> Pieces:
+        """Trimmed moves and blends interleaved in path order."""
+        idx = np.arange(keep)
+        own = _as_pieces(mv, idx)
+        own.s0 = trim_in[:keep].copy()
+        own.s1 = mv["length"][:keep] - trim_out[:keep]
+        own.stop = stop[:keep].copy()
+        order = [np.arange(keep) * 2.0]
+        parts = [own]
+        if blend is not None:
+            c, dd, coef, turn = blend
+            sel = c < keep
+            c, dd, coef, turn = c[sel], dd[sel], coef[sel], turn[sel]
+            m = len(c)
+            lam = 2 * BLEND_TENSION * dd
+            nb = Pieces(
+                kind=np.full(m, KIND_BLEND),
+                s0=np.zeros(m),
+                s1=lam,
+                length=lam,
+                p0=np.zeros((m, 6)),
+                d=np.zeros((m, 6)),
+                arc=np.zeros((m, 7)),
+                coef=coef,
+                line_a=mv["line"][c],
+                line_b=mv["line"][c + 1],
+                feed=np.minimum(mv["feed"][c], mv["feed"][c + 1]),
+                feed_rot=np.minimum(mv["feed_rot"][c], mv["feed_rot"][c + 1]),
+                programmed=np.column_stack([mv["programmed"][c], mv["programmed"][c + 1]]),
+                turn=turn,
+                hold=np.zeros(m),
+                stop=np.zeros(m, dtype=bool),
+                done=np.zeros(m, dtype=np.int64),
+            )
+            parts.append(nb)
+            order.append(c * 2.0 + 1.0)
+        pc = Pieces.concat(parts)
+        pc = pc.take(np.argsort(np.concatenate(order), kind="stable"))
+        empty = (pc.kind != KIND_HOLD) & (pc.s1 - pc.s0 <= 1e-12) & ~pc.stop
+        return pc.take(np.flatnonzero(~empty)) if empty.any() else pc
+
+
+def _as_pieces(mv: dict[str, NDArray], idx: NDArray) -> Pieces:
+    """Untrimmed pieces for the moves at idx."""
+    m = len(idx)
+    line = mv["line"][idx]
+    return Pieces(
+        kind=mv["kind"][idx],
+        s0=np.zeros(m),
+        s1=mv["length"][idx].copy(),
+        length=mv["length"][idx],
+        p0=mv["p0"][idx],
+        d=mv["d"][idx],
+        arc=mv["arc"][idx],
+        coef=np.zeros((m, 6, 6)),
+        line_a=line,
+        line_b=line,
+        feed=mv["feed"][idx],
+        feed_rot=mv["feed_rot"][idx],
+        programmed=np.repeat(mv["programmed"][idx, None], 2, axis=1),
+        turn=np.abs(mv["arc"][idx, 6]),
+        hold=mv["hold"][idx],
+        stop=np.zeros(m, dtype=bool),
+        done=np.zeros(m, dtype=np.int64),
+    )
