@@ -20,8 +20,12 @@ Conventions (stated once, here and in docs/kinematics.md):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
+
+from .compiled import compiled
 
 
 def rotation_entries(angles_rad: NDArray[np.float64], out: NDArray[np.float64]) -> None:
@@ -91,47 +95,72 @@ def rotate(f: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64
     return np.einsum("ijn,jkn->ikn", R, v)
 
 
-def leg_path_derivatives(
-    f: NDArray[np.float64],
-    d: NDArray[np.float64],
-    plate_joints: NDArray[np.float64],
-    p: NDArray[np.float64],
-    dp: NDArray[np.float64],
-    ddp: NDArray[np.float64],
-    rate_axes: NDArray[np.float64],
-    dangles: NDArray[np.float64],
-    ddangles: NDArray[np.float64],
-    pitch: NDArray[np.float64],
-    yaw: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Leg lengths q (6, n) and their first and second derivatives along a path parameter.
+@compiled(fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: no cover - compiled
+    """dq/ds and d²q/ds² of the six legs at one path point, into ``q1``/``q2`` (6,).
 
-    The plate carries workpiece point p to the fixed tool tip: R = R_e(angles)·R_home,
-    T = tip − R·p, so the leg vector is d = tip − B + R·(P − p). With ω = E·θ' and
-    α = E·θ'' + E'·θ' (θ the Euler angles in rad, ' the derivative along the path):
-        d'  = ω × g − R·p',                      g = R·(P − p)
+    ``R_work`` (9, 3) is scratch space: R_e, R, the angles R was built for and their
+    sines and cosines, so calls at the same angles reuse them (NaN-filled to start).
+
+    The plate carries workpiece point p = P[:3] to the fixed tool tip: R = R_e·R_home
+    with R_e from a, b, c = P[3:] (deg; roll, pitch, yaw), T = tip − R·p, so the leg
+    vector is d = tip − B + g with g = R·(P_i − p). With θ the angles in rad,
+    ω = E·θ' and α = E·θ'' + E'·θ' (' the derivative along the path):
+        d'  = ω × g − R·p'
         d'' = α × g + ω × (ω × g) − 2 ω × (R·p') − R·p''
         q' = n·d',   q'' = n·d'' + (|d'|² − q'²)/q,   n = d/q.
-    ``f`` (9, n) holds R's entries, ``d`` (3, 6, n) the leg vectors, ``p``/``dp``/``ddp``
-    (3, n) the point and its derivatives, ``dangles``/``ddangles`` (3, n) θ' and θ''.
     """
-    n = f.shape[1]
-    q = np.sqrt(np.einsum("cin,cin->in", d, d))
-    nrm = d / q
-    g = rotate(f, plate_joints.T[:, :, None] - p[:, None, :])
-    omega = np.einsum("ijn,jn->in", rate_axes, dangles)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    dpi, dya = dangles[1], dangles[2]
-    dE0 = np.stack([-sy * cp * dya - cy * sp * dpi, cy * cp * dya - sy * sp * dpi, -cp * dpi])
-    dE1 = np.stack([-cy * dya, -sy * dya, np.zeros(n)])
-    alpha = np.einsum("ijn,jn->in", rate_axes, ddangles) + dE0 * dangles[0] + dE1 * dangles[1]
-    v = rotate(f, dp)
-    a = rotate(f, ddp)
-    w = omega[:, None, :]
-    wg = cross(w, g)
-    d1 = wg - v[:, None, :]
-    d2 = cross(alpha[:, None, :], g) + cross(w, wg) - 2.0 * cross(w, v[:, None, :]) - a[:, None, :]
-    q1 = np.einsum("cin,cin->in", nrm, d1)
-    q2 = np.einsum("cin,cin->in", nrm, d2) + (np.einsum("cin,cin->in", d1, d1) - q1 * q1) / q
-    return q, q1, q2
+    k = math.pi / 180.0
+    W = R_work
+    if W[6, 0] != P[3] or W[6, 1] != P[4] or W[6, 2] != P[5]:
+        cr, sr = math.cos(P[3] * k), math.sin(P[3] * k)
+        cp, sp = math.cos(P[4] * k), math.sin(P[4] * k)
+        cy, sy = math.cos(P[5] * k), math.sin(P[5] * k)
+        W[7, 0], W[7, 1], W[7, 2], W[8, 0] = cp, sp, cy, sy
+        W[0, 0], W[0, 1], W[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+        W[1, 0], W[1, 1], W[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+        W[2, 0], W[2, 1], W[2, 2] = -sp, cp * sr, cp * cr
+        for r in range(3):
+            for c in range(3):
+                W[3 + r, c] = (
+                    W[r, 0] * R_home[0, c] + W[r, 1] * R_home[1, c] + W[r, 2] * R_home[2, c]
+                )
+        W[6, 0], W[6, 1], W[6, 2] = P[3], P[4], P[5]
+    cp, sp, cy, sy = W[7, 0], W[7, 1], W[7, 2], W[8, 0]
+    R00, R01, R02 = W[3, 0], W[3, 1], W[3, 2]
+    R10, R11, R12 = W[4, 0], W[4, 1], W[4, 2]
+    R20, R21, R22 = W[5, 0], W[5, 1], W[5, 2]
+    dr, dpi, dya = dP[3] * k, dP[4] * k, dP[5] * k
+    er, epi, eya = ddP[3] * k, ddP[4] * k, ddP[5] * k
+    # ω = E·θ', E's columns (cy·cp, sy·cp, −sp), (−sy, cy, 0), (0, 0, 1)
+    w0 = cy * cp * dr - sy * dpi
+    w1 = sy * cp * dr + cy * dpi
+    w2 = -sp * dr + dya
+    a0 = cy * cp * er - sy * epi + (-sy * cp * dya - cy * sp * dpi) * dr - cy * dya * dpi
+    a1 = sy * cp * er + cy * epi + (cy * cp * dya - sy * sp * dpi) * dr - sy * dya * dpi
+    a2 = -sp * er + eya - cp * dpi * dr
+    v0 = R00 * dP[0] + R01 * dP[1] + R02 * dP[2]
+    v1 = R10 * dP[0] + R11 * dP[1] + R12 * dP[2]
+    v2 = R20 * dP[0] + R21 * dP[1] + R22 * dP[2]
+    c0 = R00 * ddP[0] + R01 * ddP[1] + R02 * ddP[2]
+    c1 = R10 * ddP[0] + R11 * ddP[1] + R12 * ddP[2]
+    c2 = R20 * ddP[0] + R21 * ddP[1] + R22 * ddP[2]
+    for i in range(6):
+        rx, ry, rz = plate[i, 0] - P[0], plate[i, 1] - P[1], plate[i, 2] - P[2]
+        gx = R00 * rx + R01 * ry + R02 * rz
+        gy = R10 * rx + R11 * ry + R12 * rz
+        gz = R20 * rx + R21 * ry + R22 * rz
+        dx, dy, dz = tip[0] - base[i, 0] + gx, tip[1] - base[i, 1] + gy, tip[2] - base[i, 2] + gz
+        q = math.sqrt(dx * dx + dy * dy + dz * dz)
+        # ω × g
+        cx, cyy, cz = w1 * gz - w2 * gy, w2 * gx - w0 * gz, w0 * gy - w1 * gx
+        d1x, d1y, d1z = cx - v0, cyy - v1, cz - v2
+        # α × g + ω × (ω × g) − 2 ω × v − R·p''
+        d2x = a1 * gz - a2 * gy + (w1 * cz - w2 * cyy) - 2 * (w1 * v2 - w2 * v1) - c0
+        d2y = a2 * gx - a0 * gz + (w2 * cx - w0 * cz) - 2 * (w2 * v0 - w0 * v2) - c1
+        d2z = a0 * gy - a1 * gx + (w0 * cyy - w1 * cx) - 2 * (w0 * v1 - w1 * v0) - c2
+        r1 = (dx * d1x + dy * d1y + dz * d1z) / q
+        q1[i] = r1
+        q2[i] = (dx * d2x + dy * d2y + dz * d2z) / q + (
+            d1x * d1x + d1y * d1y + d1z * d1z - r1 * r1
+        ) / q

@@ -37,7 +37,7 @@ AXES_OF = np.array([PLANE_AXES[p] for p in ("XY", "ZX", "YZ")])
 BLEND_TENSION = 0.8
 """The blend's end tangents are 0.8·(2d) long: the least peak curvature for a given
 deviation over turns of 10°-135° (measured; the curve is then close to unit speed)."""
-BLEND_SAMPLES = 33
+BLEND_SAMPLES = 17
 """Points of each blend checked against the tolerance."""
 TOLERANCE_SAFETY = 0.98
 """Blends aim this far inside the tolerance, for the points between the checked ones."""
@@ -126,53 +126,76 @@ def evaluate(
 ) -> tuple[NDArray[np.float64], ...]:
     """P (n, 6) and, up to ``order``, dP/ds and d²P/ds² at local parameters s of pieces idx."""
     n = len(idx)
-    kind = pc.kind[idx]
-    L = pc.length[idx]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sig = np.where(L > 0, s / L, 0.0)
-    P = pc.p0[idx] + sig[:, None] * pc.d[idx]
-    out = [P]
-    if order >= 1:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dP = np.where(L[:, None] > 0, pc.d[idx] / L[:, None], 0.0)
-        out.append(dP)
-    if order >= 2:
-        out.append(np.zeros((n, 6)))
-    arcs = np.flatnonzero(kind == KIND_ARC)
-    if len(arcs):
-        g = pc.arc[idx[arcs]]
-        f = sig[arcs]
-        la = L[arcs]
-        sweep, dr = g[:, 6], g[:, 4]
-        th = g[:, 5] + f * sweep
-        r = g[:, 3] + f * dr
-        c, sn = np.cos(th), np.sin(th)
-        ax = AXES_OF[g[:, 0].astype(np.int64)]
-        P[arcs, ax[:, 0]] = g[:, 1] + r * c
-        P[arcs, ax[:, 1]] = g[:, 2] + r * sn
+    out = np.empty((order + 1, n, 6))
+    _evaluate(
+        pc.kind,
+        pc.length,
+        pc.p0,
+        pc.d,
+        pc.arc,
+        pc.coef,
+        np.ascontiguousarray(idx, dtype=np.int64),
+        np.ascontiguousarray(s, dtype=np.float64),
+        order,
+        out,
+    )
+    return tuple(out[: order + 1])
+
+
+@compiled()
+def point(kind, length, p0, d, arc, coef, i, s, order, P, dP, ddP):  # pragma: no cover
+    """P, dP/ds and (order 2) d²P/ds² of piece i at local parameter s, into P, dP, ddP (6,)."""
+    L = length[i]
+    sig = s / L if L > 0.0 else 0.0
+    k = kind[i]
+    if k == KIND_BLEND:
+        u = sig
+        for a in range(6):
+            c0, c1, c2 = coef[i, 0, a], coef[i, 1, a], coef[i, 2, a]
+            c3, c4, c5 = coef[i, 3, a], coef[i, 4, a], coef[i, 5, a]
+            P[a] = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
+            if order >= 1:
+                dP[a] = (c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))) / L
+            if order >= 2:
+                ddP[a] = (2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))) / (L * L)
+        return
+    for a in range(6):
+        P[a] = p0[i, a] + sig * d[i, a]
         if order >= 1:
-            out[1][arcs, ax[:, 0]] = (dr * c - r * sn * sweep) / la
-            out[1][arcs, ax[:, 1]] = (dr * sn + r * c * sweep) / la
+            dP[a] = d[i, a] / L if L > 0.0 else 0.0
         if order >= 2:
-            out[2][arcs, ax[:, 0]] = (-2 * dr * sn * sweep - r * c * sweep**2) / la**2
-            out[2][arcs, ax[:, 1]] = (2 * dr * c * sweep - r * sn * sweep**2) / la**2
-    blends = np.flatnonzero(kind == KIND_BLEND)
-    if len(blends):
-        C = pc.coef[idx[blends]]  # (m, 6 powers, 6 axes)
-        u = sig[blends][:, None]
-        lb = L[blends][:, None]
-        P[blends] = C[:, 0] + u * (
-            C[:, 1] + u * (C[:, 2] + u * (C[:, 3] + u * (C[:, 4] + u * C[:, 5])))
-        )
+            ddP[a] = 0.0
+    if k == KIND_ARC:
+        plane = int(arc[i, 0])
+        ax0 = 0 if plane == 0 else (2 if plane == 1 else 1)
+        ax1 = 1 if plane == 0 else (0 if plane == 1 else 2)
+        sweep, dr = arc[i, 6], arc[i, 4]
+        th = arc[i, 5] + sig * sweep
+        r = arc[i, 3] + sig * dr
+        c, sn = math.cos(th), math.sin(th)
+        P[ax0] = arc[i, 1] + r * c
+        P[ax1] = arc[i, 2] + r * sn
         if order >= 1:
-            du = C[:, 1] + u * (
-                2 * C[:, 2] + u * (3 * C[:, 3] + u * (4 * C[:, 4] + u * 5 * C[:, 5]))
-            )
-            out[1][blends] = du / lb
+            dP[ax0] = (dr * c - r * sn * sweep) / L
+            dP[ax1] = (dr * sn + r * c * sweep) / L
         if order >= 2:
-            ddu = 2 * C[:, 2] + u * (6 * C[:, 3] + u * (12 * C[:, 4] + u * 20 * C[:, 5]))
-            out[2][blends] = ddu / lb**2
-    return tuple(out)
+            ddP[ax0] = (-2 * dr * sn * sweep - r * c * sweep * sweep) / (L * L)
+            ddP[ax1] = (2 * dr * c * sweep - r * sn * sweep * sweep) / (L * L)
+
+
+@compiled()
+def _evaluate(kind, length, p0, d, arc, coef, idx, s, order, out):  # pragma: no cover
+    P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
+    for j in range(len(idx)):
+        point(kind, length, p0, d, arc, coef, idx[j], s[j], order, P, dP, ddP)
+        for a in range(6):
+            out[0, j, a] = P[a]
+        if order >= 1:
+            for a in range(6):
+                out[1, j, a] = dP[a]
+        if order >= 2:
+            for a in range(6):
+                out[2, j, a] = ddP[a]
 
 
 def quintic(
@@ -409,20 +432,24 @@ class PathBuilder:
         target = tol[c] * TOLERANCE_SAFETY
         ok = np.zeros(len(c), dtype=bool)
         coef = np.zeros((len(c), 6, 6))
-        for _ in range(12):
+        # a line-line blend is the same curve at every scale about its corner, so its
+        # deviation is proportional to d: one measurement sets d exactly
+        straight = np.flatnonzero((kind[c] == KIND_LINE) & (kind[c + 1] == KIND_LINE))
+        if len(straight):
+            dev, _ = self._blend_deviation(mv, c[straight], dd[straight], 2)
+            dd[straight] *= np.minimum(1.0, target[straight] / np.maximum(dev, 1e-300) * (1 - 1e-9))
+            coef[straight] = self._blend(mv, c[straight], dd[straight])
+            ok[straight] = True
+        for _ in range(12):  # with arcs the deviation is nearly proportional: verify each step
             todo = np.flatnonzero(~ok)
             if not len(todo):
                 break
-            dev, cf = self._blend_deviation(mv, c[todo], dd[todo])
+            dev, cf = self._blend_deviation(mv, c[todo], dd[todo], 5)
             coef[todo] = cf
             good = dev <= target[todo]
             ok[todo[good]] = True
             bad = todo[~good]
-            if len(bad):
-                linear = (kind[c[bad]] == KIND_LINE) & (kind[c[bad] + 1] == KIND_LINE)
-                ratio = target[bad] / np.maximum(dev[~good], 1e-300)
-                # line-line corners scale exactly; with arcs the deviation is nearly linear
-                dd[bad] *= np.where(linear, ratio * (1 - 1e-9), np.minimum(ratio, 0.9) * 0.95)
+            dd[bad] *= np.minimum(target[bad] / np.maximum(dev[~good], 1e-300), 0.9) * 0.95
         failed = ~ok
         if failed.any():
             dd[failed] = 0.0
@@ -432,13 +459,18 @@ class PathBuilder:
         turn = np.arccos(np.clip(cos[c[keep]], -1.0, 1.0))
         return (c[keep], dd[keep], coef[keep], turn), d, stops
 
-    def _blend_deviation(self, mv, c: NDArray, dd: NDArray) -> tuple[NDArray, NDArray]:
-        """Deviation of the blends with trims ``dd`` at corners c, and their quintics."""
+    def _blend(self, mv, c: NDArray, dd: NDArray) -> NDArray[np.float64]:
+        """The quintics of the blends with trims ``dd`` at corners c."""
         L = mv["length"]
         A, dA, ddA = self._ends(mv, c, L[c] - dd)
         B, dB, ddB = self._ends(mv, c + 1, dd)
-        coef = quintic(A, dA, ddA, B, dB, ddB, 2 * BLEND_TENSION * dd)
-        k = 9
+        return quintic(A, dA, ddA, B, dB, ddB, 2 * BLEND_TENSION * dd)
+
+    def _blend_deviation(self, mv, c: NDArray, dd: NDArray, k: int) -> tuple[NDArray, NDArray]:
+        """Deviation of the blends with trims ``dd`` at corners c, and their quintics; the
+        replaced portions are taken as polylines of k points (2 for lines: exact)."""
+        L = mv["length"]
+        coef = self._blend(mv, c, dd)
         f = np.linspace(0.0, 1.0, k)
         s1 = (L[c] - dd)[:, None] + f[None] * dd[:, None]
         s2 = f[None] * dd[:, None]

@@ -26,18 +26,18 @@ from .compiled import compiled
 
 
 @compiled(inline="always")
-def _bounds(A, B, H, i, x, two_d, k_next):  # pragma: no cover - compiled
-    """(hi, hi slope, lo, lo slope) of u at x for interval i, next-point cap k_next."""
+def _bounds(A, B, H, j0, j1, x, two_d, k_next):  # pragma: no cover - compiled
+    """(hi, hi slope, lo, lo slope) of u at x from constraints j0..j1, next-point cap k_next."""
     hi = (k_next - x) / two_d
     s_hi = -1.0 / two_d
     lo = -x / two_d
     s_lo = -1.0 / two_d
-    for j in range(A.shape[1]):
-        a = A[i, j]
+    for j in range(j0, j1):
+        a = A[j]
         if a == 0.0:
             continue
-        b = B[i, j] / a
-        h = H[i, j] / abs(a)
+        b = B[j] / a
+        h = H[j] / abs(a)
         up = h - b * x
         dn = -h - b * x
         if up < hi or (up == hi and -b > s_hi):
@@ -50,22 +50,30 @@ def _bounds(A, B, H, i, x, two_d, k_next):  # pragma: no cover - compiled
 
 
 @compiled()
-def backward(xcap, delta, A, B, H, k_end):  # pragma: no cover - compiled
-    """Controllable caps K (N+1,): the largest x_i from which the path end is reachable."""
+def backward(xcap, delta, offs, A, B, H, k_end, until):  # pragma: no cover - compiled
+    """Controllable caps K (N+1,): the largest x_i from which the path end is reachable.
+
+    With ``until`` (N+1,) non-empty the pass stops at the first point (from the end)
+    where K equals it; the return value is then that point's index, with K valid
+    from there on (earlier points would repeat ``until``). Otherwise it returns 0.
+    """
     n = len(delta)
     K = np.empty(n + 1)
     K[n] = min(k_end, xcap[n])
     for i in range(n - 1, -1, -1):
+        if len(until) and abs(K[i + 1] - until[i + 1]) <= 1e-9 * (1.0 + abs(K[i + 1])):
+            return i + 1, K
         if delta[i] == 0.0:
             K[i] = min(xcap[i], K[i + 1])
             continue
         x = xcap[i]
-        for j in range(A.shape[1]):
-            if A[i, j] == 0.0 and B[i, j] != 0.0:
-                x = min(x, H[i, j] / abs(B[i, j]))
+        j0, j1 = offs[i], offs[i + 1]
+        for j in range(j0, j1):
+            if A[j] == 0.0 and B[j] != 0.0:
+                x = min(x, H[j] / abs(B[j]))
         two_d = 2.0 * delta[i]
         for _ in range(100):
-            hi, s_hi, lo, s_lo = _bounds(A, B, H, i, x, two_d, K[i + 1])
+            hi, s_hi, lo, s_lo = _bounds(A, B, H, j0, j1, x, two_d, K[i + 1])
             g = hi - lo
             if g >= -1e-12 * (abs(hi) + abs(lo)):
                 break
@@ -78,11 +86,11 @@ def backward(xcap, delta, A, B, H, k_end):  # pragma: no cover - compiled
                 x = 0.0
                 break
         K[i] = max(x, 0.0)
-    return K
+    return 0, K
 
 
 @compiled()
-def forward(x0, K, delta, A, B, H):  # pragma: no cover - compiled
+def forward(x0, K, delta, offs, A, B, H):  # pragma: no cover - compiled
     """x (N+1,): the greatest path acceleration at every step within the caps K."""
     n = len(delta)
     x = np.empty(n + 1)
@@ -92,33 +100,27 @@ def forward(x0, K, delta, A, B, H):  # pragma: no cover - compiled
             x[i + 1] = min(x[i], K[i + 1])
             continue
         two_d = 2.0 * delta[i]
-        hi, _, lo, _ = _bounds(A, B, H, i, x[i], two_d, K[i + 1])
+        hi, _, lo, _ = _bounds(A, B, H, offs[i], offs[i + 1], x[i], two_d, K[i + 1])
         u = hi if hi >= lo else 0.5 * (hi + lo)
         x[i + 1] = min(max(x[i] + two_d * u, 0.0), K[i + 1])
     return x
 
 
-def solve(
-    xcap: NDArray[np.float64],
-    delta: NDArray[np.float64],
-    A: NDArray[np.float64],
-    B: NDArray[np.float64],
-    H: NDArray[np.float64],
-    x0: float,
-    final: bool,
-) -> tuple[int, NDArray[np.float64]]:
-    """How many leading intervals are final, and x at every grid point.
+def solve(grid, x0: float, final: bool) -> tuple[int, NDArray[np.float64]]:
+    """How many leading intervals of ``grid`` are final, and x at every grid point.
 
-    Planned twice, once stopping at the end of the grid and once with the end left
-    open: where the controllable caps agree, what comes later cannot change the
-    profile, so those intervals can be released.
+    ``grid`` holds ``xcap`` (N+1,), ``delta`` (N,) and the constraints ``A``, ``B``,
+    ``H`` of interval i at ``offs[i]`` .. ``offs[i+1]``. Planned twice, once stopping
+    at the end of the grid and once with the end left open: where the controllable
+    caps agree, what comes later cannot change the profile, so those intervals can be
+    released.
     """
-    K = backward(xcap, delta, A, B, H, 0.0)
-    x = forward(x0, K, delta, A, B, H)
-    n = len(delta)
+    g = grid
+    _, K = backward(g.xcap, g.delta, g.offs, g.A, g.B, g.H, 0.0, np.empty(0))
+    x = forward(x0, K, g.delta, g.offs, g.A, g.B, g.H)
+    n = len(g.delta)
     if final:
         return n, x
-    K_open = backward(xcap, delta, A, B, H, np.inf)
-    differ = np.flatnonzero(np.abs(K_open - K) > 1e-9 * (1.0 + K_open))
-    commit = max(int(differ[0]) - 1, 0) if len(differ) else n
-    return commit, x
+    # the open-ended pass only runs back until it meets the closed one
+    agree, _ = backward(g.xcap, g.delta, g.offs, g.A, g.B, g.H, np.inf, K)
+    return max(agree - 1, 0), x

@@ -28,10 +28,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kinematics as kin
-from . import posemap
 from .canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
-from .kernels import euler_rate_axes, leg_path_derivatives
+from .compiled import compiled
+from .kernels import leg_rates
 from .machine import Machine
 from .path import (
     KIND_ARC,
@@ -44,7 +43,9 @@ from .path import (
     PathBuilder,
     Pieces,
     evaluate,
+    point,
 )
+from .rotation import matrix_from_rpy
 from .topp import solve
 
 PLAN_MARGIN = 0.99
@@ -56,7 +57,7 @@ GROWTH = 1.5
 """Ratio of consecutive grid intervals near the ends of lines and arcs."""
 ARC_STEP = 0.1
 """Largest swept angle of a grid interval on an arc (rad)."""
-BLEND_INTERVALS = (4, 12)
+BLEND_INTERVALS = (2, 12)
 BLEND_TURN = math.radians(3.0)
 """A corner blend's curvature rises and falls within it: one grid interval per 3° of
 its turn, 4 to 12 of them (12 keep the peak between grid points within 0.4 %)."""
@@ -205,6 +206,8 @@ class _Grid:
     programmed: NDArray[np.float64]
     """The feed the program asked for on each interval's line (NaN: none)."""
     xcap: NDArray[np.float64]
+    offs: NDArray[np.int64]
+    """Interval i's constraints |A·u + B·x| ≤ H are entries offs[i] .. offs[i+1]."""
     A: NDArray[np.float64]
     B: NDArray[np.float64]
     H: NDArray[np.float64]
@@ -239,7 +242,7 @@ class _Timeline:
         if parts:
             pieces = Pieces.concat(parts) if len(parts) > 1 else parts[0]
             grid = _grid(self.p.machine, self.p.limits, pieces)
-            commit, x = solve(grid.xcap, grid.delta, grid.A, grid.B, grid.H, self.x_start, final)
+            commit, x = solve(grid, self.x_start, final)
             n = len(grid.delta)
             if commit < n:
                 rest = pieces.take(slice(int(grid.piece[commit]), None))
@@ -273,7 +276,10 @@ class _Timeline:
             s = np.maximum(s, g.sa[i])
             (pos,) = evaluate(pieces, g.piece[i], s, 0)
             self.out_t.append(t)
-            self.out_line.append(g.line[i])
+            part = g.piece[i]  # a blend's second half belongs to the move after it
+            self.out_line.append(
+                np.where(s >= 0.5 * pieces.length[part], pieces.line_b[part], pieces.line_a[part])
+            )
             self.out_pos.append(pos)
             self.out_n += m
             self.k += m
@@ -354,62 +360,29 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
     second = 0.5 * (sa + sb) >= 0.5 * pc.length[piece]
     line = np.where(second, pc.line_b[piece], pc.line_a[piece])
 
-    # constraint points: each interval's start, end and middle, and in blends (whose
-    # curvature rises and falls) its quarters too; x there is x_i + reach·Δ·u
-    inner = np.flatnonzero(pc.kind[piece] == KIND_BLEND)
-    reach = (0.0, 2.0, 1.0, 0.5, 1.5)
-    rows = [np.arange(n)] * 3 + [inner, inner]
-    every = piece[np.concatenate(rows)]
-    at = np.concatenate(
-        [sa, sb] + [sa[r] + (f / 2) * delta[r] for f, r in zip(reach[2:], rows[2:], strict=True)]
+    blend = pc.kind[piece] == KIND_BLEND
+    offs = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.where(delta > 0, np.where(blend, 63, 24), 0), out=offs[1:])
+    A, B, H = np.empty(offs[-1]), np.empty(offs[-1]), np.empty(offs[-1])
+    xcap = np.full(n + 1, np.inf)
+    speed_of = np.zeros((n, 2))
+    lims = np.array(
+        [lim.leg_speed, lim.leg_accel, lim.accel, lim.accel_rot, lim.rapid_rot], dtype=np.float64
     )
-    P, dP, ddP = evaluate(pc, every, at)
-    q1, q2 = _leg_derivatives(machine, P, dP, ddP)
-    vx = np.linalg.norm(dP[:, :3], axis=1)
-    vr = np.linalg.norm(dP[:, 3:], axis=1)
-    feed = pc.feed[every]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cap = np.minimum(
-            np.minimum((feed / vx) ** 2, (np.minimum(pc.feed_rot[every], lim.rapid_rot) / vr) ** 2),
-            (lim.leg_speed / np.abs(q1).max(axis=0)) ** 2,
-        )
-    cap = np.where(np.isnan(cap), np.inf, cap)
-    xcap = np.empty(n + 1)
-    xcap[:n] = cap[:n]
-    xcap[n] = cap[2 * n - 1]
-    np.minimum(xcap[1:], cap[n : 2 * n], out=xcap[1:])
+    _constraints(
+        pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, pc.feed, pc.feed_rot,
+        piece, sa, sb, delta,
+        machine.base_joints, machine.plate_joints, machine.tool_tip, _home_rotation(machine),
+        lims, xcap, speed_of, offs, A, B, H,
+    )  # fmt: skip
     last_of_piece = np.flatnonzero(np.append(piece[1:] != piece[:-1], True))
     xcap[last_of_piece[pc.stop[piece[last_of_piece]]] + 1] = 0.0
     xcap[:n][is_hold] = 0.0
     xcap[1:][is_hold] = 0.0
-
-    speed_of = np.where(np.isinf(feed), vr, vx)[: 2 * n].reshape(2, n).T
-    # |a·u + b·x| ≤ h: 12 accelerations (legs, axes) per point, then the speed caps
-    # between the ends as x_i + reach·Δ·u ≤ cap; unused entries (a = b = 0) are inert
-    m = 12 * len(reach) + len(reach) - 2
-    A = np.zeros((n, m))
-    B = np.zeros((n, m))
-    H = np.ones((n, m))
-    axis_lim = np.array([lim.accel] * 3 + [lim.accel_rot] * 3)
-    first = 0
-    for k, (f, r) in enumerate(zip(reach, rows, strict=True)):
-        sl = slice(first, first + len(r))
-        first += len(r)
-        c0 = 12 * k
-        b_leg = q2[:, sl].T
-        b_ax = ddP[sl]
-        ahead = (f * delta[r])[:, None]
-        A[r, c0 : c0 + 6] = q1[:, sl].T + ahead * b_leg
-        B[r, c0 : c0 + 6] = b_leg
-        H[r, c0 : c0 + 6] = lim.leg_accel
-        A[r, c0 + 6 : c0 + 12] = dP[sl] + ahead * b_ax
-        B[r, c0 + 6 : c0 + 12] = b_ax
-        H[r, c0 + 6 : c0 + 12] = axis_lim
-        if k >= 2:
-            col = 12 * len(reach) + k - 2
-            A[r, col], B[r, col], H[r, col] = f * delta[r], 1.0, cap[sl]
     programmed = pc.programmed[piece, second.astype(np.int64)]
-    return _Grid(piece, j, sa, sb, delta, pc.hold[piece], line, programmed, xcap, A, B, H, speed_of)
+    return _Grid(
+        piece, j, sa, sb, delta, pc.hold[piece], line, programmed, xcap, offs, A, B, H, speed_of
+    )
 
 
 def _spacing(lim: Limits, pc: Pieces) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -470,25 +443,81 @@ def _spacing(lim: Limits, pc: Pieces) -> tuple[NDArray, NDArray, NDArray, NDArra
     return piece, j, sa, sb
 
 
-def _leg_derivatives(
-    machine: Machine, P: NDArray, dP: NDArray, ddP: NDArray
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """dq/ds and d²q/ds² (6, n) of the leg lengths along the path at positions P (n, 6)."""
-    f = posemap.features(machine, P)
-    d = kin.leg_vectors(machine, f)
-    ang = np.radians(P[:, 3:].T)
-    k = math.pi / 180.0
-    _, q1, q2 = leg_path_derivatives(
-        f,
-        d,
-        machine.plate_joints,
-        np.ascontiguousarray(P[:, :3].T),
-        np.ascontiguousarray(dP[:, :3].T),
-        np.ascontiguousarray(ddP[:, :3].T),
-        euler_rate_axes(ang[1], ang[2]),
-        dP[:, 3:].T * k,
-        ddP[:, 3:].T * k,
-        ang[1],
-        ang[2],
-    )
-    return q1, q2
+def _home_rotation(machine: Machine) -> NDArray[np.float64]:
+    """R_home (3, 3): the plate's rotation at its home pose."""
+    return matrix_from_rpy(machine.home[3:])
+
+
+REACH_ENDS = (0.0, 2.0)
+REACH_BLEND = (0.0, 0.5, 1.0, 1.5, 2.0)
+
+
+@compiled()
+def _constraints(
+    kind, length, p0, d, arc, coef, feed, feed_rot, piece, sa, sb, delta,
+    base, plate, tip, R_home, lims, xcap, speed_of, offs, A, B, H,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Every limit as rows |A·u + B·x| ≤ H per interval, speed caps at the grid points.
+
+    Constraint points are each interval's ends, and in blends (whose curvature
+    rises and falls) its middle and quarters too; x there is x_i + reach·Δ·u with
+    reach 0 … 2. Each point gives the six legs' and the six axes' accelerations,
+    q̈ = q'·u + q''·x; interior points also the speed caps as x_i + reach·Δ·u ≤ cap.
+    """
+    leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
+    P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
+    q1, q2 = np.empty(6), np.empty(6)
+    R_work = np.full((9, 3), np.nan)
+    ends = np.array(REACH_ENDS)
+    inner = np.array(REACH_BLEND)
+    end = np.empty((4, 6))  # dP, ddP, q1, q2 at the last interval's end
+    last_piece, last_s = -1, 0.0
+    for i in range(len(piece)):
+        if delta[i] == 0.0:
+            continue
+        p = piece[i]
+        reach = inner if kind[p] == KIND_BLEND else ends
+        row = offs[i]
+        for r in reach:
+            s = sb[i] if r == 2.0 else sa[i] + 0.5 * r * delta[i]
+            if r == 0.0 and p == last_piece and s == last_s:  # where the last one ended
+                for k in range(6):
+                    dP[k], ddP[k], q1[k], q2[k] = end[0, k], end[1, k], end[2, k], end[3, k]
+            else:
+                point(kind, length, p0, d, arc, coef, p, s, 2, P, dP, ddP)
+                leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2)
+            if r == 2.0:
+                for k in range(6):
+                    end[0, k], end[1, k], end[2, k], end[3, k] = dP[k], ddP[k], q1[k], q2[k]
+                last_piece, last_s = p, s
+            vx = math.sqrt(dP[0] ** 2 + dP[1] ** 2 + dP[2] ** 2)
+            vr = math.sqrt(dP[3] ** 2 + dP[4] ** 2 + dP[5] ** 2)
+            cap = np.inf
+            if vx > 0.0:
+                cap = min(cap, (feed[p] / vx) ** 2)
+            if vr > 0.0:
+                cap = min(cap, (min(feed_rot[p], rapid_rot) / vr) ** 2)
+            qm = 0.0
+            for k in range(6):
+                qm = max(qm, abs(q1[k]))
+            if qm > 0.0:
+                cap = min(cap, (leg_speed / qm) ** 2)
+            ahead = r * delta[i]
+            for k in range(6):
+                A[row] = q1[k] + ahead * q2[k]
+                B[row] = q2[k]
+                H[row] = leg_accel
+                A[row + 1] = dP[k] + ahead * ddP[k]
+                B[row + 1] = ddP[k]
+                H[row + 1] = accel if k < 3 else accel_rot
+                row += 2
+            metric = vr if math.isinf(feed[p]) else vx
+            if r == 0.0:
+                xcap[i] = min(xcap[i], cap)
+                speed_of[i, 0] = metric
+            elif r == 2.0:
+                xcap[i + 1] = min(xcap[i + 1], cap)
+                speed_of[i, 1] = metric
+            else:
+                A[row], B[row], H[row] = ahead, 1.0, cap
+                row += 1

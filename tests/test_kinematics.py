@@ -227,8 +227,9 @@ def test_leg_distances_hand_case(paper):
 def test_leg_derivatives_along_a_path_match_finite_differences(paper):
     """dq/ds and d²q/ds² of the kernel against central differences of the IK of the mapped
     poses along a helix that also turns A, B and C (a second computation, by definition)."""
+    from postproc.kernels import leg_rates
     from postproc.pipeline import map_block
-    from postproc.trajectory import _leg_derivatives
+    from postproc.rotation import matrix_from_rpy
 
     def path(s):
         s = np.asarray(s, dtype=np.float64)
@@ -248,7 +249,19 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
     P = path(s)
     dP = (path(s + h) - path(s - h)) / (2 * h)
     ddP = (path(s + h) - 2 * P + path(s - h)) / h**2
-    q1, q2 = _leg_derivatives(paper, P, dP, ddP)
+    q1, q2 = np.empty((6, len(s))), np.empty((6, len(s)))
+    R_home = matrix_from_rpy(paper.home[3:])
+    for k in range(len(s)):
+        out1, out2 = np.empty(6), np.empty(6)
+        args = (
+            paper.base_joints,
+            paper.plate_joints,
+            paper.tool_tip,
+            R_home,
+            np.full((9, 3), np.nan),
+        )
+        leg_rates(P[k], dP[k], ddP[k], *args, out1, out2)
+        q1[:, k], q2[:, k] = out1, out2
     legs = [map_block(paper, path(s + k * h))[2] for k in (-1, 0, 1)]
     np.testing.assert_allclose(q1, (legs[2] - legs[0]) / (2 * h), atol=1e-6)
     np.testing.assert_allclose(q2, (legs[2] - 2 * legs[1] + legs[0]) / h**2, atol=2e-4)

@@ -136,7 +136,10 @@ def test_buffering_does_not_change_the_path(m, monkeypatch):
     np.testing.assert_array_equal(t, t_ref)
     np.testing.assert_allclose(p, p_ref, atol=1e-6)
     # a sample that lands on a line boundary may fall either side of it by rounding
-    assert np.mean(line == l_ref) > 0.9999
+    change = np.flatnonzero(np.diff(l_ref)) + 1
+    off = np.flatnonzero(line != l_ref)
+    near = np.abs(off[:, None] - change[None, :]).min(axis=1) if len(off) else off
+    assert np.all(near <= 1)
 
 
 def test_dwell_holds_and_stops_stop(m):
