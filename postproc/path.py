@@ -37,8 +37,9 @@ AXES_OF = np.array([PLANE_AXES[p] for p in ("XY", "ZX", "YZ")])
 BLEND_TENSION = 0.8
 """The blend's end tangents are 0.8·(2d) long: the least peak curvature for a given
 deviation over turns of 10°-135° (measured; the curve is then close to unit speed)."""
-BLEND_SAMPLES = 17
-"""Points of each blend checked against the tolerance."""
+BLEND_SAMPLES = (17, 65)
+"""Points of each blend checked against the tolerance: a line-line blend is symmetric
+(its farthest point, the middle, is a sample), a blend with an arc is not."""
 TOLERANCE_SAFETY = 0.98
 """Blends aim this far inside the tolerance, for the points between the checked ones."""
 STRAIGHT = 1e-9
@@ -235,7 +236,7 @@ def _to_polyline(pt, prog, c, w):  # pragma: no cover - compiled
 
 
 @compiled()
-def _deviation(coef, w, prog1, prog2, sag1, sag2):  # pragma: no cover - compiled
+def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover - compiled
     """Largest weighted distance from each blend to the programmed path it replaces.
 
     ``prog1``/``prog2`` (m, k, 6) are points along the two replaced portions; the
@@ -247,8 +248,8 @@ def _deviation(coef, w, prog1, prog2, sag1, sag2):  # pragma: no cover - compile
     pt = np.empty(6)
     for c in range(m):
         worst = 0.0
-        for k in range(BLEND_SAMPLES):
-            u = k / (BLEND_SAMPLES - 1)
+        for k in range(samples):
+            u = k / (samples - 1)
             for a in range(6):
                 acc = coef[c, 5, a]
                 for j in range(4, -1, -1):
@@ -481,7 +482,8 @@ class PathBuilder:
         prog2 = evaluate(pb, reps, s2.ravel(), 0)[0].reshape(len(c), k, 6)
         sag1 = self._sagitta(mv, c, dd / (k - 1))
         sag2 = self._sagitta(mv, c + 1, dd / (k - 1))
-        dev = _deviation(coef, self.weight, prog1, prog2, sag1, sag2)
+        samples = BLEND_SAMPLES[0] if k == 2 else BLEND_SAMPLES[1]
+        dev = _deviation(coef, self.weight, prog1, prog2, sag1, sag2, samples)
         return dev, coef
 
     def _sagitta(self, mv, idx: NDArray, step: NDArray) -> NDArray:

@@ -150,6 +150,11 @@ def deviation(pos, line, moves):
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(programs(), st.sampled_from([250, 1000, 2000, 4000]))
+@example(  # once found: a line-arc blend left its tolerance between its checked points
+    ("G64 P0.2\nG90 G17\nG1 X-9.25 Y-10.5 F100\nG2 X-3.2500 Y-10.5000 I3.000 J0.000 F100\nM2\n",
+     0.2, False, False),
+    250,
+)  # fmt: skip
 @example(  # once found: a leg's acceleration peaked between a blend's grid points
     (
         "G64 P0.2\nG90 G17\nG1 X2.234 Y0.001 Z2.000 A8.023 F236\n"
