@@ -362,7 +362,7 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
 
     blend = pc.kind[piece] == KIND_BLEND
     offs = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.where(delta > 0, np.where(blend, 63, 24), 0), out=offs[1:])
+    np.cumsum(np.where(delta > 0, np.where(blend, 123, 24), 0), out=offs[1:])
     A, B, H = np.empty(offs[-1]), np.empty(offs[-1]), np.empty(offs[-1])
     xcap = np.full(n + 1, np.inf)
     speed_of = np.zeros((n, 2))
@@ -463,6 +463,8 @@ def _constraints(
     rises and falls) its middle and quarters too; x there is x_i + reach·Δ·u with
     reach 0 … 2. Each point gives the six legs' and the six axes' accelerations,
     q̈ = q'·u + q''·x; interior points also the speed caps as x_i + reach·Δ·u ≤ cap.
+    In blends each acceleration row is padded by the bulge between points that the
+    second difference over its neighbouring points shows.
     """
     leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
@@ -471,6 +473,7 @@ def _constraints(
     ends = np.array(REACH_ENDS)
     inner = np.array(REACH_BLEND)
     end = np.empty((4, 6))  # dP, ddP, q1, q2 at the last interval's end
+    pa, pb = np.empty((5, 12)), np.empty((5, 12))  # each point's rows: a·u + b·x
     last_piece, last_s = -1, 0.0
     for i in range(len(piece)):
         if delta[i] == 0.0:
@@ -478,6 +481,7 @@ def _constraints(
         p = piece[i]
         reach = inner if kind[p] == KIND_BLEND else ends
         row = offs[i]
+        pt = 0
         for r in reach:
             s = sb[i] if r == 2.0 else sa[i] + 0.5 * r * delta[i]
             if r == 0.0 and p == last_piece and s == last_s:  # where the last one ended
@@ -504,13 +508,10 @@ def _constraints(
                 cap = min(cap, (leg_speed / qm) ** 2)
             ahead = r * delta[i]
             for k in range(6):
-                A[row] = q1[k] + ahead * q2[k]
-                B[row] = q2[k]
-                H[row] = leg_accel
-                A[row + 1] = dP[k] + ahead * ddP[k]
-                B[row + 1] = ddP[k]
-                H[row + 1] = accel if k < 3 else accel_rot
-                row += 2
+                pa[pt, 2 * k] = q1[k] + ahead * q2[k]
+                pb[pt, 2 * k] = q2[k]
+                pa[pt, 2 * k + 1] = dP[k] + ahead * ddP[k]
+                pb[pt, 2 * k + 1] = ddP[k]
             metric = vr if math.isinf(feed[p]) else vx
             if r == 0.0:
                 xcap[i] = min(xcap[i], cap)
@@ -521,3 +522,19 @@ def _constraints(
             else:
                 A[row], B[row], H[row] = ahead, 1.0, cap
                 row += 1
+            pt += 1
+        # blends: each point's limits padded by the bulge a quadratic through it and its
+        # neighbours has between points (|Δ²f|/8), both signs: f ± Δ²f/8 within ±h
+        signs = 2 if pt > 2 else 1
+        for k in range(pt):
+            c = min(max(k, 1), pt - 2) if signs == 2 else 0
+            for q in range(12):
+                h = leg_accel if q % 2 == 0 else (accel if q < 6 else accel_rot)
+                for sign in range(signs):
+                    pad_a, pad_b = 0.0, 0.0
+                    if signs == 2:
+                        f = 0.125 if sign == 0 else -0.125
+                        pad_a = f * (pa[c - 1, q] - 2.0 * pa[c, q] + pa[c + 1, q])
+                        pad_b = f * (pb[c - 1, q] - 2.0 * pb[c, q] + pb[c + 1, q])
+                    A[row], B[row], H[row] = pa[k, q] + pad_a, pb[k, q] + pad_b, h
+                    row += 1

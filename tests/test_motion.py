@@ -180,3 +180,33 @@ def test_random_programs_never_overrun_the_legs(prog, rate):
         np.testing.assert_array_equal(pos[:, axis], home[axis])
     dev = deviation(pos[:, :3], line, programmed_moves(text, tuple(home)))
     assert dev.max() <= tol + 2e-5
+
+
+def test_the_demo_and_a_cam_program_fit_the_legs_at_every_rate(tmp_path):
+    """Real programs (the shipped demo: pocket, circle, drilling, a tilted chamfer; and a
+    CAM-like run of short G1/G2/G3 moves) on slow legs: never a speed or acceleration
+    violation, and the same duration within one cycle, at 250 Hz, 1 kHz and 4 kHz."""
+    import importlib.util
+    from pathlib import Path
+
+    from postproc.cli_post import DEMO
+
+    # the benchmark's CAM-like generator, loaded by path (benchmarks/ is no package)
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "post.py"
+    spec = importlib.util.spec_from_file_location("benchmark_post", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    write_program = bench.write_program
+
+    cam = tmp_path / "cam.ngc"
+    write_program(cam, 400)
+    for program in (DEMO, cam):
+        durations = []
+        for rate in (250, 1000, 4000):
+            job = Job(program, SLOW, Options(rate_hz=rate))
+            for _ in job.frames():
+                pass
+            quantities = {s.quantity for s in job.result.spans}
+            assert not quantities & {"speed", "accel"}, (program, rate)
+            durations.append(job.result.duration)
+        assert max(durations) - min(durations) <= 1 / 250
