@@ -205,9 +205,29 @@ def test_a_bad_row_stops_the_stream_before_it_is_sent(rig):
             master.stream([good, bad])
         time.sleep(0.1)  # the drives' notifier takes the quick stop
     assert all(0 <= c <= 150_000 for _, c in rig.rpdos())
-    # a refused row stops the stream like a fault does: every drive quick-stopped
+    # a refused row stops the stream like a fault does: every drive quick-stopped,
+    # holding the last target it was sent (the good rows before the bad one)
     assert err.value.quick_stopped
-    assert [cw for cw, _ in rig.rpdos()[-6:]] == [p.CW_QUICK_STOP] * 6
+    sent = rig.rpdos()
+    assert [cw for cw, _ in sent[-6:]] == [p.CW_QUICK_STOP] * 6
+    assert [c for _, c in sent[-6:]] == [c for _, c in sent[-12:-6]]
+    assert all(rig.bank.drives[n].state == p.State.QUICK_STOP_ACTIVE for n in range(1, 7))
+
+
+def test_a_refused_stream_quick_stops_where_the_drives_stand(rig):
+    """The bed far from the first pose: nothing was commanded, so the quick stop holds
+    each drive where it reported itself at bring-up (never a target of 0: retraction)."""
+    with rig.master as master:
+        actual = master.bring_up()
+        with pytest.raises(StreamError, match="first pose") as err:
+            master.stream([np.repeat((HOME + 30.0)[None], 10, axis=0)])
+        time.sleep(0.1)
+    assert err.value.quick_stopped
+    sent = rig.rpdos()
+    assert [cw for cw, _ in sent] == [p.CW_QUICK_STOP] * 6
+    expected = np.round((actual - M.retracted) * p.COUNTS_PER_MM).astype(int).tolist()
+    assert [c for _, c in sent] == expected
+    assert min(expected) > 0
     assert all(rig.bank.drives[n].state == p.State.QUICK_STOP_ACTIVE for n in range(1, 7))
 
 

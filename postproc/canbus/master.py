@@ -11,6 +11,7 @@ outside the machine's limits ever leaves it.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -151,6 +152,7 @@ class Master:
         self.syncs = 0
         self.sync_times: list[float] = []
         self._start_counts = [0] * len(self.ids)
+        self.commanded: dict[int, int] = {}  # node -> the last target sent to it (counts)
         self.record = False
         self.start: NDArray | None = None
 
@@ -313,6 +315,7 @@ class Master:
         send = self.network.send_message
         for nid, c in zip(self.ids, counts.tolist(), strict=True):
             send(p.RPDO1_BASE + nid, p.pack_rpdo(cw, c))
+            self.commanded[nid] = c
 
     def _cycle(self, k: int, t0: float, stats: CycleStats) -> None:
         """Cycle k: SYNC (sent now, or awaited from the periodic sender), then the checks."""
@@ -394,10 +397,23 @@ class Master:
             )
 
     def quick_stop(self) -> None:
-        """Quick stop every drive (controlword 0x0002), holding the last target."""
+        """Quick stop every drive (controlword 0x0002) without commanding anything new.
+
+        The RPDO carries the last target this master sent the drive; a drive that was
+        never sent one gets the position it reported at bring-up (where it stands),
+        and one never brought up gets the controlword alone, by SDO.
+        """
+        brought_up = (
+            dict(zip(self.ids, self._start_counts, strict=True)) if self.start is not None else {}
+        )
         for nid in self.ids:
-            last = self.tpdo.get(nid, (0, 0, 0))[2]
-            self.network.send_message(p.RPDO1_BASE + nid, p.pack_rpdo(p.CW_QUICK_STOP, last))
+            target = self.commanded.get(nid, brought_up.get(nid))
+            if target is not None:
+                self.network.send_message(p.RPDO1_BASE + nid, p.pack_rpdo(p.CW_QUICK_STOP, target))
+                continue
+            # a node that never answered cannot be stopped from here
+            with contextlib.suppress(KeyError, SdoAbortedError, SdoCommunicationError):
+                self.nodes[nid].sdo[0x6040].raw = p.CW_QUICK_STOP
 
     def take_actual(self) -> NDArray[np.float64]:
         """The actual lengths (mm) recorded since the last call, one row per cycle."""
