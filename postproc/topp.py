@@ -50,7 +50,7 @@ def _bounds(A, B, H, j0, j1, x, two_d, k_next):  # pragma: no cover - compiled
 
 
 @compiled()
-def backward(xcap, delta, offs, A, B, H, k_end, until):  # pragma: no cover - compiled
+def backward(xcap, delta, offs, used, A, B, H, k_end, until):  # pragma: no cover - compiled
     """Controllable caps K (N+1,): the largest x_i from which the path end is reachable.
 
     With ``until`` (N+1,) non-empty the pass stops at the first point (from the end)
@@ -67,7 +67,7 @@ def backward(xcap, delta, offs, A, B, H, k_end, until):  # pragma: no cover - co
             K[i] = min(xcap[i], K[i + 1])
             continue
         x = xcap[i]
-        j0, j1 = offs[i], offs[i + 1]
+        j0, j1 = offs[i], used[i]
         for j in range(j0, j1):
             if A[j] == 0.0 and B[j] != 0.0:
                 x = min(x, H[j] / abs(B[j]))
@@ -90,7 +90,7 @@ def backward(xcap, delta, offs, A, B, H, k_end, until):  # pragma: no cover - co
 
 
 @compiled()
-def forward(x0, K, delta, offs, A, B, H):  # pragma: no cover - compiled
+def forward(x0, K, delta, offs, used, A, B, H):  # pragma: no cover - compiled
     """x (N+1,): the greatest path acceleration at every step within the caps K."""
     n = len(delta)
     x = np.empty(n + 1)
@@ -100,7 +100,7 @@ def forward(x0, K, delta, offs, A, B, H):  # pragma: no cover - compiled
             x[i + 1] = min(x[i], K[i + 1])
             continue
         two_d = 2.0 * delta[i]
-        hi, _, lo, _ = _bounds(A, B, H, offs[i], offs[i + 1], x[i], two_d, K[i + 1])
+        hi, _, lo, _ = _bounds(A, B, H, offs[i], used[i], x[i], two_d, K[i + 1])
         u = hi if hi >= lo else 0.5 * (hi + lo)
         x[i + 1] = min(max(x[i] + two_d * u, 0.0), K[i + 1])
     return x
@@ -110,17 +110,17 @@ def solve(grid, x0: float, final: bool) -> tuple[int, NDArray[np.float64]]:
     """How many leading intervals of ``grid`` are final, and x at every grid point.
 
     ``grid`` holds ``xcap`` (N+1,), ``delta`` (N,) and the constraints ``A``, ``B``,
-    ``H`` of interval i at ``offs[i]`` .. ``offs[i+1]``. Planned twice, once stopping
+    ``H`` of interval i at ``offs[i]`` .. ``used[i]`` − 1. Planned twice, once stopping
     at the end of the grid and once with the end left open: where the controllable
     caps agree, what comes later cannot change the profile, so those intervals can be
     released.
     """
     g = grid
-    _, K = backward(g.xcap, g.delta, g.offs, g.A, g.B, g.H, 0.0, np.empty(0))
-    x = forward(x0, K, g.delta, g.offs, g.A, g.B, g.H)
+    _, K = backward(g.xcap, g.delta, g.offs, g.used, g.A, g.B, g.H, 0.0, np.empty(0))
+    x = forward(x0, K, g.delta, g.offs, g.used, g.A, g.B, g.H)
     n = len(g.delta)
     if final:
         return n, x
     # the open-ended pass only runs back until it meets the closed one
-    agree, _ = backward(g.xcap, g.delta, g.offs, g.A, g.B, g.H, np.inf, K)
+    agree, _ = backward(g.xcap, g.delta, g.offs, g.used, g.A, g.B, g.H, np.inf, K)
     return max(agree - 1, 0), x

@@ -19,7 +19,6 @@ planned at ``PLAN_MARGIN`` of the machine's, for the stretches between grid poin
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -57,10 +56,11 @@ GROWTH = 1.5
 """Ratio of consecutive grid intervals near the ends of lines and arcs."""
 ARC_STEP = 0.1
 """Largest swept angle of a grid interval on an arc (rad)."""
-BLEND_INTERVALS = (2, 12)
+BLEND_INTERVALS = (2, 24)
 BLEND_TURN = math.radians(3.0)
 """A corner blend's curvature rises and falls within it: one grid interval per 3° of
-its turn, 4 to 12 of them (12 keep the peak between grid points within 0.4 %)."""
+its turn, 2 to 24 of them, each constrained at its ends and middle with the bulge
+between them added (see ``_constraints``)."""
 FEED_KEPT = 0.999
 """A line whose peak speed stays below this share of its feed is reported as slowed."""
 SLOWED_KEPT = 1000
@@ -187,7 +187,7 @@ class Planner:
         yield from timeline.feed(rows, final=True)
         self.duration = timeline.t_end
         self.sample_count = timeline.k
-        self.slowed = dict(sorted((li, -neg) for neg, li in timeline.slowed_heap))
+        self.slowed = timeline.slowed()
         self.slowed_count = timeline.slowed_count
 
 
@@ -207,7 +207,8 @@ class _Grid:
     """The feed the program asked for on each interval's line (NaN: none)."""
     xcap: NDArray[np.float64]
     offs: NDArray[np.int64]
-    """Interval i's constraints |A·u + B·x| ≤ H are entries offs[i] .. offs[i+1]."""
+    used: NDArray[np.int64]
+    """Interval i's constraints |A·u + B·x| ≤ H are entries offs[i] .. used[i] − 1."""
     A: NDArray[np.float64]
     B: NDArray[np.float64]
     H: NDArray[np.float64]
@@ -231,7 +232,8 @@ class _Timeline:
         self.out_line: list[NDArray] = []
         self.out_pos: list[NDArray] = []
         self.out_n = 0
-        self.slowed_heap: list[tuple[float, int]] = []  # (−kept, line), the most slowed kept
+        self.slowed_lines = np.empty(0, dtype=np.int64)  # the most slowed lines so far
+        self.slowed_kept = np.empty(0)  # and the share of their feed they reached
         self.slowed_count = 0
         self.line_peak: tuple[int, float] | None = None  # the last line's peak, still open
 
@@ -311,24 +313,36 @@ class _Timeline:
                 peaks[0] = max(peaks[0], self.line_peak[1])
             else:
                 self._close_line()
-        for li, pk in zip(lines[:-1].tolist(), peaks[:-1].tolist(), strict=True):
-            self._slowed(li, pk)
+        self._slowed(lines[:-1], peaks[:-1])
         self.line_peak = (int(lines[-1]), float(peaks[-1]))
 
     def _close_line(self) -> None:
         if self.line_peak is not None:
-            self._slowed(*self.line_peak)
+            self._slowed(np.array([self.line_peak[0]]), np.array([self.line_peak[1]]))
             self.line_peak = None
 
-    def _slowed(self, line: int, kept: float) -> None:
-        if kept >= FEED_KEPT:
-            return
-        self.slowed_count += 1
-        item = (-100.0 * kept, line)
-        if len(self.slowed_heap) < SLOWED_KEPT:
-            heapq.heappush(self.slowed_heap, item)
-        else:
-            heapq.heappushpop(self.slowed_heap, item)
+    def _slowed(self, lines: NDArray[np.int64], kept: NDArray[np.float64]) -> None:
+        """Count the finished lines below their feed; keep the SLOWED_KEPT most slowed."""
+        low = kept < FEED_KEPT
+        self.slowed_count += int(low.sum())
+        self.slowed_lines = np.concatenate([self.slowed_lines, lines[low]])
+        self.slowed_kept = np.concatenate([self.slowed_kept, kept[low]])
+        if len(self.slowed_kept) > 2 * SLOWED_KEPT:
+            self._prune()
+
+    def _prune(self) -> None:
+        if len(self.slowed_kept) > SLOWED_KEPT:
+            top = np.argpartition(self.slowed_kept, SLOWED_KEPT)[:SLOWED_KEPT]
+            self.slowed_lines, self.slowed_kept = self.slowed_lines[top], self.slowed_kept[top]
+
+    def slowed(self) -> dict[int, float]:
+        """Line → percent of the programmed feed reached, the most slowed, by line."""
+        self._prune()
+        order = np.argsort(self.slowed_lines, kind="stable")
+        return {
+            int(li): 100.0 * float(k)
+            for li, k in zip(self.slowed_lines[order], self.slowed_kept[order], strict=True)
+        }
 
     def _finish(self) -> Iterator[SampleBlock]:
         """The closing sample at the first cycle at or after the end, holding the end point."""
@@ -362,7 +376,9 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
 
     blend = pc.kind[piece] == KIND_BLEND
     offs = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.where(delta > 0, np.where(blend, 123, 24), 0), out=offs[1:])
+    rows = np.where(blend, 24 * len(REACH_BLEND) + 1, 12 * len(REACH_ENDS))
+    np.cumsum(np.where(delta > 0, rows, 0), out=offs[1:])
+    used = offs[:-1].copy()
     A, B, H = np.empty(offs[-1]), np.empty(offs[-1]), np.empty(offs[-1])
     xcap = np.full(n + 1, np.inf)
     speed_of = np.zeros((n, 2))
@@ -373,7 +389,7 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
         pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, pc.feed, pc.feed_rot,
         piece, sa, sb, delta,
         machine.base_joints, machine.plate_joints, machine.tool_tip, _home_rotation(machine),
-        lims, xcap, speed_of, offs, A, B, H,
+        lims, xcap, speed_of, offs, used, A, B, H,
     )  # fmt: skip
     last_of_piece = np.flatnonzero(np.append(piece[1:] != piece[:-1], True))
     xcap[last_of_piece[pc.stop[piece[last_of_piece]]] + 1] = 0.0
@@ -381,7 +397,21 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
     xcap[1:][is_hold] = 0.0
     programmed = pc.programmed[piece, second.astype(np.int64)]
     return _Grid(
-        piece, j, sa, sb, delta, pc.hold[piece], line, programmed, xcap, offs, A, B, H, speed_of
+        piece,
+        j,
+        sa,
+        sb,
+        delta,
+        pc.hold[piece],
+        line,
+        programmed,
+        xcap,
+        offs,
+        used,
+        A,
+        B,
+        H,
+        speed_of,
     )
 
 
@@ -449,22 +479,25 @@ def _home_rotation(machine: Machine) -> NDArray[np.float64]:
 
 
 REACH_ENDS = (0.0, 2.0)
-REACH_BLEND = (0.0, 0.5, 1.0, 1.5, 2.0)
+REACH_BLEND = (0.0, 1.0, 2.0)
 
 
 @compiled()
 def _constraints(
     kind, length, p0, d, arc, coef, feed, feed_rot, piece, sa, sb, delta,
-    base, plate, tip, R_home, lims, xcap, speed_of, offs, A, B, H,
+    base, plate, tip, R_home, lims, xcap, speed_of, offs, used, A, B, H,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every limit as rows |A·u + B·x| ≤ H per interval, speed caps at the grid points.
 
+    Interval i's rows start at ``offs[i]`` and end before ``used[i]``.
+
     Constraint points are each interval's ends, and in blends (whose curvature
-    rises and falls) its middle and quarters too; x there is x_i + reach·Δ·u with
-    reach 0 … 2. Each point gives the six legs' and the six axes' accelerations,
+    rises and falls) its middle too; x there is x_i + reach·Δ·u with reach 0 … 2.
+    Each point gives the six legs' and the six axes' accelerations,
     q̈ = q'·u + q''·x; interior points also the speed caps as x_i + reach·Δ·u ≤ cap.
-    In blends each acceleration row is padded by the bulge between points that the
-    second difference over its neighbouring points shows.
+    In blends each acceleration row is imposed twice, padded by ± the bulge between
+    points that the second difference over the three points shows (|Δ²f|/8: the
+    most a quadratic through them rises above its chords).
     """
     leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
@@ -473,7 +506,7 @@ def _constraints(
     ends = np.array(REACH_ENDS)
     inner = np.array(REACH_BLEND)
     end = np.empty((4, 6))  # dP, ddP, q1, q2 at the last interval's end
-    pa, pb = np.empty((5, 12)), np.empty((5, 12))  # each point's rows: a·u + b·x
+    pa, pb = np.empty((3, 12)), np.empty((3, 12))  # each point's rows: a·u + b·x
     last_piece, last_s = -1, 0.0
     for i in range(len(piece)):
         if delta[i] == 0.0:
@@ -536,5 +569,8 @@ def _constraints(
                         f = 0.125 if sign == 0 else -0.125
                         pad_a = f * (pa[c - 1, q] - 2.0 * pa[c, q] + pa[c + 1, q])
                         pad_b = f * (pb[c - 1, q] - 2.0 * pb[c, q] + pb[c + 1, q])
-                    A[row], B[row], H[row] = pa[k, q] + pad_a, pb[k, q] + pad_b, h
-                    row += 1
+                    a, b = pa[k, q] + pad_a, pb[k, q] + pad_b
+                    if a != 0.0 or b != 0.0:  # an axis that does not move adds no row
+                        A[row], B[row], H[row] = a, b, h
+                        row += 1
+        used[i] = row
