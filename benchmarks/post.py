@@ -132,10 +132,11 @@ def beside_toppra(program: Path, moves: int = 2000) -> None:
     ours = time.perf_counter() - t
     n = len(pos)
     # toppra on the planned path's leg lengths, by path length, with the same leg limits
-    step = np.linalg.norm(np.diff(pos[:, :3], axis=0), axis=1)
-    keep = np.concatenate([[True], step > 1e-9])
+    pts = np.concatenate([pos[::4], pos[-1:]])  # every 4th sample: a spline toppra can fit
+    step = np.linalg.norm(np.diff(pts[:, :3], axis=0), axis=1)
+    keep = np.concatenate([[True], step > 1e-6])
     ss = np.concatenate([[0.0], np.cumsum(step)])[keep]
-    legs = map_block(m, pos[keep])[2].T
+    legs = map_block(m, pts[keep])[2].T
     lim = m.spec.legs
     t = time.perf_counter()
     path = ta.SplineInterpolator(ss, legs)
@@ -149,6 +150,9 @@ def beside_toppra(program: Path, moves: int = 2000) -> None:
     ]
     grid = np.linspace(0, ss[-1], max(len(ss) // 4, 100))
     traj = algo.TOPPRA(cons, path, gridpoints=grid).compute_trajectory(0, 0)
+    if traj is None:
+        print("toppra found no parameterisation of the path: no comparison")
+        return
     samples = traj(np.arange(0, traj.duration, planner.dt))
     theirs = time.perf_counter() - t
     print(
