@@ -28,23 +28,33 @@ from numpy.typing import NDArray
 from .compiled import compiled
 
 
+@compiled(inline="always")
+def rotation_of(cr, sr, cp, sp, cy, sy, out, j):  # pragma: no cover - compiled
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll) from the cosines and sines of roll, pitch and yaw:
+    its row-major entries into out[0..8, j]. The one statement of the convention."""
+    out[0, j] = cy * cp
+    out[1, j] = cy * sp * sr - sy * cr
+    out[2, j] = cy * sp * cr + sy * sr
+    out[3, j] = sy * cp
+    out[4, j] = sy * sp * sr + cy * cr
+    out[5, j] = sy * sp * cr - cy * sr
+    out[6, j] = -sp
+    out[7, j] = cp * sr
+    out[8, j] = cp * cr
+
+
+@compiled()
+def _rotation_rows(angles, out):  # pragma: no cover - compiled
+    for j in range(angles.shape[1]):
+        r, p, y = angles[0, j], angles[1, j], angles[2, j]
+        rotation_of(
+            math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y), out, j
+        )
+
+
 def rotation_entries(angles_rad: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     """Fill ``out`` (9, n) with the row-major entries of R for roll, pitch, yaw ``(3, n)``."""
-    c = np.cos(angles_rad)
-    s = np.sin(angles_rad)
-    cr, cp, cy = c
-    sr, sp, sy = s
-    cysp = cy * sp
-    sysp = sy * sp
-    np.multiply(cy, cp, out=out[0])
-    np.subtract(cysp * sr, sy * cr, out=out[1])
-    np.add(cysp * cr, sy * sr, out=out[2])
-    np.multiply(sy, cp, out=out[3])
-    np.add(sysp * sr, cy * cr, out=out[4])
-    np.subtract(sysp * cr, cy * sr, out=out[5])
-    np.negative(sp, out=out[6])
-    np.multiply(cp, sr, out=out[7])
-    np.multiply(cp, cr, out=out[8])
+    _rotation_rows(angles_rad, out)
 
 
 def euler_from_entries(f: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -80,27 +90,13 @@ def angular_rows(r: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.f
     return w
 
 
-def cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """a × b over the leading component axis (3, ...)."""
-    return np.stack(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
-def rotate(f: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """R·v (3, ...) for rotation entries ``f`` (9, n) and vectors v (3, n) or (3, k, n)."""
-    R = f[:9].reshape(3, 3, *f.shape[1:])
-    if v.ndim == 2:
-        return np.einsum("ijn,jn->in", R, v)
-    return np.einsum("ijn,jkn->ikn", R, v)
-
-
 @compiled(fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: no cover - compiled
     """dq/ds and d²q/ds² of the six legs at one path point, into ``q1``/``q2`` (6,).
 
-    ``R_work`` (9, 3) is scratch space: R_e, R, the angles R was built for and their
-    sines and cosines, so calls at the same angles reuse them (NaN-filled to start).
+    ``R_work`` (9, 3) is scratch space: column 0 R_e's entries, column 1 R's, column 2
+    the angles R was built for and their sines and cosines, so calls at the same
+    angles reuse them (NaN-filled to start).
 
     The plate carries workpiece point p = P[:3] to the fixed tool tip: R = R_e·R_home
     with R_e from a, b, c = P[3:] (deg; roll, pitch, yaw), T = tip − R·p, so the leg
@@ -112,24 +108,24 @@ def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: 
     """
     k = math.pi / 180.0
     W = R_work
-    if W[6, 0] != P[3] or W[6, 1] != P[4] or W[6, 2] != P[5]:
+    if W[0, 2] != P[3] or W[1, 2] != P[4] or W[2, 2] != P[5]:
         cr, sr = math.cos(P[3] * k), math.sin(P[3] * k)
         cp, sp = math.cos(P[4] * k), math.sin(P[4] * k)
         cy, sy = math.cos(P[5] * k), math.sin(P[5] * k)
-        W[7, 0], W[7, 1], W[7, 2], W[8, 0] = cp, sp, cy, sy
-        W[0, 0], W[0, 1], W[0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
-        W[1, 0], W[1, 1], W[1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
-        W[2, 0], W[2, 1], W[2, 2] = -sp, cp * sr, cp * cr
+        rotation_of(cr, sr, cp, sp, cy, sy, W, 0)  # R_e into column 0
         for r in range(3):
             for c in range(3):
-                W[3 + r, c] = (
-                    W[r, 0] * R_home[0, c] + W[r, 1] * R_home[1, c] + W[r, 2] * R_home[2, c]
+                W[3 * r + c, 1] = (
+                    W[3 * r, 0] * R_home[0, c]
+                    + W[3 * r + 1, 0] * R_home[1, c]
+                    + W[3 * r + 2, 0] * R_home[2, c]
                 )
-        W[6, 0], W[6, 1], W[6, 2] = P[3], P[4], P[5]
-    cp, sp, cy, sy = W[7, 0], W[7, 1], W[7, 2], W[8, 0]
-    R00, R01, R02 = W[3, 0], W[3, 1], W[3, 2]
-    R10, R11, R12 = W[4, 0], W[4, 1], W[4, 2]
-    R20, R21, R22 = W[5, 0], W[5, 1], W[5, 2]
+        W[0, 2], W[1, 2], W[2, 2] = P[3], P[4], P[5]
+        W[3, 2], W[4, 2], W[5, 2], W[6, 2] = cp, sp, cy, sy
+    cp, sp, cy, sy = W[3, 2], W[4, 2], W[5, 2], W[6, 2]
+    R00, R01, R02 = W[0, 1], W[1, 1], W[2, 1]
+    R10, R11, R12 = W[3, 1], W[4, 1], W[5, 1]
+    R20, R21, R22 = W[6, 1], W[7, 1], W[8, 1]
     dr, dpi, dya = dP[3] * k, dP[4] * k, dP[5] * k
     er, epi, eya = ddP[3] * k, ddP[4] * k, ddP[5] * k
     # ω = E·θ', E's columns (cy·cp, sy·cp, −sp), (−sy, cy, 0), (0, 0, 1)
