@@ -70,15 +70,29 @@ def euler_from_entries(f: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+@compiled(inline="always")
+def rate_axes_of(cp, sp, cy, sy, out, j):  # pragma: no cover - compiled
+    """E for R = Rz(yaw)·Ry(pitch)·Rx(roll) from the cosines and sines of pitch and yaw:
+    its row-major entries into out[0..8, j]. Column k is the spatial angular velocity
+    per unit rate of roll, pitch, yaw: (cy·cp, sy·cp, −sp), (−sy, cy, 0), (0, 0, 1)."""
+    out[0, j], out[1, j], out[2, j] = cy * cp, -sy, 0.0
+    out[3, j], out[4, j], out[5, j] = sy * cp, cy, 0.0
+    out[6, j], out[7, j], out[8, j] = -sp, 0.0, 1.0
+
+
+@compiled()
+def _rate_axes_rows(pitch, yaw, out):  # pragma: no cover - compiled
+    for j in range(len(pitch)):
+        rate_axes_of(
+            math.cos(pitch[j]), math.sin(pitch[j]), math.cos(yaw[j]), math.sin(yaw[j]), out, j
+        )
+
+
 def euler_rate_axes(pitch: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.float64]:
     """E (3, 3, n): column k is the angular velocity per unit rate of roll, pitch, yaw."""
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    E = np.zeros((3, 3, len(pitch)))
-    E[0, 0], E[1, 0], E[2, 0] = cy * cp, sy * cp, -sp
-    E[0, 1], E[1, 1] = -sy, cy
-    E[2, 2] = 1.0
-    return E
+    out = np.empty((9, len(pitch)))
+    _rate_axes_rows(np.ascontiguousarray(pitch), np.ascontiguousarray(yaw), out)
+    return out.reshape(3, 3, -1)
 
 
 def angular_rows(r: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -94,9 +108,9 @@ def angular_rows(r: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.f
 def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: no cover - compiled
     """dq/ds and d²q/ds² of the six legs at one path point, into ``q1``/``q2`` (6,).
 
-    ``R_work`` (9, 3) is scratch space: column 0 R_e's entries, column 1 R's, column 2
-    the angles R was built for and their sines and cosines, so calls at the same
-    angles reuse them (NaN-filled to start).
+    ``R_work`` (9, 4) is scratch space: column 0 R_e's entries, column 1 R's, column 2
+    the angles R was built for and their sines and cosines, column 3 E's entries, so
+    calls at the same angles reuse them (NaN-filled to start).
 
     The plate carries workpiece point p = P[:3] to the fixed tool tip: R = R_e·R_home
     with R_e from a, b, c = P[3:] (deg; roll, pitch, yaw), T = tip − R·p, so the leg
@@ -122,19 +136,23 @@ def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: 
                 )
         W[0, 2], W[1, 2], W[2, 2] = P[3], P[4], P[5]
         W[3, 2], W[4, 2], W[5, 2], W[6, 2] = cp, sp, cy, sy
+        rate_axes_of(cp, sp, cy, sy, W, 3)  # E into column 3
     cp, sp, cy, sy = W[3, 2], W[4, 2], W[5, 2], W[6, 2]
     R00, R01, R02 = W[0, 1], W[1, 1], W[2, 1]
     R10, R11, R12 = W[3, 1], W[4, 1], W[5, 1]
     R20, R21, R22 = W[6, 1], W[7, 1], W[8, 1]
     dr, dpi, dya = dP[3] * k, dP[4] * k, dP[5] * k
     er, epi, eya = ddP[3] * k, ddP[4] * k, ddP[5] * k
-    # ω = E·θ', E's columns (cy·cp, sy·cp, −sp), (−sy, cy, 0), (0, 0, 1)
-    w0 = cy * cp * dr - sy * dpi
-    w1 = sy * cp * dr + cy * dpi
-    w2 = -sp * dr + dya
-    a0 = cy * cp * er - sy * epi + (-sy * cp * dya - cy * sp * dpi) * dr - cy * dya * dpi
-    a1 = sy * cp * er + cy * epi + (cy * cp * dya - sy * sp * dpi) * dr - sy * dya * dpi
-    a2 = -sp * er + eya - cp * dpi * dr
+    # ω = E·θ', α = E·θ'' + E'·θ' (E' from E's columns by the chain rule)
+    w0 = W[0, 3] * dr + W[1, 3] * dpi + W[2, 3] * dya
+    w1 = W[3, 3] * dr + W[4, 3] * dpi + W[5, 3] * dya
+    w2 = W[6, 3] * dr + W[7, 3] * dpi + W[8, 3] * dya
+    a0 = W[0, 3] * er + W[1, 3] * epi + W[2, 3] * eya
+    a1 = W[3, 3] * er + W[4, 3] * epi + W[5, 3] * eya
+    a2 = W[6, 3] * er + W[7, 3] * epi + W[8, 3] * eya
+    a0 += (-sy * cp * dya - cy * sp * dpi) * dr - cy * dya * dpi
+    a1 += (cy * cp * dya - sy * sp * dpi) * dr - sy * dya * dpi
+    a2 += -cp * dpi * dr
     v0 = R00 * dP[0] + R01 * dP[1] + R02 * dP[2]
     v1 = R10 * dP[0] + R11 * dP[1] + R12 * dP[2]
     v2 = R20 * dP[0] + R21 * dP[1] + R22 * dP[2]

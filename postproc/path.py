@@ -22,7 +22,7 @@ on their circle or helix and untrimmed programmed points are passed exactly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -112,13 +112,13 @@ class Pieces:
 
     def take(self, idx: NDArray[np.int64] | slice) -> Pieces:
         """The pieces at ``idx`` (copies)."""
-        return Pieces(**{k: np.array(v[idx]) for k, v in self.__dict__.items()})
+        return Pieces(**{f.name: np.array(getattr(self, f.name)[idx]) for f in fields(Pieces)})
 
     @staticmethod
     def concat(parts: list[Pieces]) -> Pieces:
         """One run of pieces from several, in order."""
         return Pieces(
-            **{k: np.concatenate([getattr(p, k) for p in parts]) for k in Pieces.__annotations__}
+            **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Pieces)}
         )
 
 
@@ -456,9 +456,8 @@ class PathBuilder:
             dd[failed] = 0.0
             stops[c[failed]] = True
         d[c] = dd
-        keep = ok
-        turn = np.arccos(np.clip(cos[c[keep]], -1.0, 1.0))
-        return (c[keep], dd[keep], coef[keep], turn), d, stops
+        turn = np.arccos(np.clip(cos[c[ok]], -1.0, 1.0))
+        return (c[ok], dd[ok], coef[ok], turn), d, stops
 
     def _blend(self, mv, c: NDArray, dd: NDArray) -> NDArray[np.float64]:
         """The quintics of the blends with trims ``dd`` at corners c."""

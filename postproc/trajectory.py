@@ -502,11 +502,11 @@ def _constraints(
     leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
     q1, q2 = np.empty(6), np.empty(6)
-    R_work = np.full((9, 3), np.nan)
+    R_work = np.full((9, 4), np.nan)
     ends = np.array(REACH_ENDS)
     inner = np.array(REACH_BLEND)
     end = np.empty((4, 6))  # dP, ddP, q1, q2 at the last interval's end
-    pa, pb = np.empty((3, 12)), np.empty((3, 12))  # each point's rows: a·u + b·x
+    pa, pb = np.empty((len(inner), 12)), np.empty((len(inner), 12))  # rows a·u + b·x per point
     last_piece, last_s = -1, 0.0
     for i in range(len(piece)):
         if delta[i] == 0.0:

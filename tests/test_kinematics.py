@@ -258,7 +258,7 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
             paper.plate_joints,
             paper.tool_tip,
             R_home,
-            np.full((9, 3), np.nan),
+            np.full((9, 4), np.nan),
         )
         leg_rates(P[k], dP[k], ddP[k], *args, out1, out2)
         q1[:, k], q2[:, k] = out1, out2
