@@ -105,6 +105,13 @@ def _frames(
     return R, rp, d
 
 
+def plate_joints(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
+    """Plate joints in the base frame (N, 6, 3), mm: T + R·P_i, to draw or place the plate."""
+    p = _as_poses(poses)
+    _, rp, _ = _frames(machine, p)
+    return rp + p[:, None, :3]
+
+
 def _twist_rows(
     machine: Machine, p: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -8,7 +8,6 @@ dispatcher started with the app runs them. See docs/service.md.
 from __future__ import annotations
 
 import asyncio
-import hmac
 import json
 import os
 import re
@@ -21,7 +20,6 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from fastapi import Depends, FastAPI, Query, Request
-from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BaseModel, Field
@@ -33,15 +31,14 @@ from postproc.errors import InputError
 from postproc.gcode import parse_file
 from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
 
-from . import problems
+from . import pages, problems, views
+from .deps import JOB_ID, authorized, job_row
 from .problems import Problem
 from .runner import Dispatcher, resolve_machine, result_dir
 from .settings import Settings
 from .store import TERMINAL, JobRow, Store, aware
 
 EXTENSIONS = (".nc", ".ngc", ".tap", ".gcode")
-JOB_ID = Annotated[str, PathParam(description="job id (32 hex digits)")]
-_JOB_ID = re.compile(r"[0-9a-f]{32}")
 FORMATS = {"csv": "text/csv", "ndjson": "application/x-ndjson", "npy": "application/x-npy"}
 FORMAT = Annotated[
     Literal["csv", "ndjson", "npy"] | None,
@@ -139,6 +136,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = Store(settings.database_url)
         state["store"] = store
+        app.state.store = store
         dispatcher = Dispatcher(settings, store) if start_workers else None
         state["dispatcher"] = dispatcher
         if dispatcher:
@@ -154,6 +152,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         summary="G-code to hexapod leg-length streams, as jobs.",
         lifespan=lifespan,
     )
+    app.state.settings = settings
     problems.install(app)
 
     def store() -> Store:
@@ -162,17 +161,6 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     def wake() -> None:
         if state.get("dispatcher"):
             state["dispatcher"].wake.set()
-
-    async def authorized(request: Request) -> None:
-        key = settings.api_key
-        if key is None:
-            return
-        given = request.headers.get("x-api-key")
-        auth = request.headers.get("authorization", "")
-        if given is None and auth.lower().startswith("bearer "):
-            given = auth[7:].strip()
-        if given is None or not hmac.compare_digest(given.encode(), key.encode()):
-            raise Problem(401, "missing or wrong API key (X-Api-Key or Authorization: Bearer)")
 
     api = [Depends(authorized)]
 
@@ -404,10 +392,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         return JobList(items=[_job(r) for r in rows], total=total, limit=limit, offset=offset)
 
     async def _get(job_id: str) -> JobRow:
-        row = await run_in_threadpool(store().get, job_id) if _JOB_ID.fullmatch(job_id) else None
-        if row is None:
-            raise Problem(404, f"no job {job_id}")
-        return row
+        return await job_row(job_id, store())
 
     @app.get(
         "/api/v1/jobs/{job_id}",
@@ -501,6 +486,8 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         await run_in_threadpool(_remove_files, settings, job_id)
         return Response(status_code=204)
 
+    app.include_router(views.router)
+    pages.mount(app)
     return app
 
 
@@ -547,6 +534,9 @@ def _job(row: JobRow) -> JobModel:
             "legs": f"{base}/legs",
             "poses": f"{base}/poses",
             "report": f"{base}/report",
+            "program": f"{base}/program",
+            "envelope": f"{base}/legs/envelope",
+            "frames": f"{base}/frames",
         },
     )
 

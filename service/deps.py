@@ -1,0 +1,53 @@
+"""Request dependencies shared by the routers: settings, the store, the API key, a job.
+
+The app keeps its ``Settings`` and ``Store`` on ``app.state``; routers reach them
+through these functions with ``Depends``, never through globals.
+"""
+
+from __future__ import annotations
+
+import hmac
+import re
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi import Path as PathParam
+from starlette.concurrency import run_in_threadpool
+
+from .problems import Problem
+from .settings import Settings
+from .store import JobRow, Store
+
+JOB_ID = Annotated[str, PathParam(description="job id (32 hex digits)")]
+_JOB_ID = re.compile(r"[0-9a-f]{32}")
+
+
+def settings_of(request: Request) -> Settings:
+    """The service's settings."""
+    return request.app.state.settings
+
+
+def store_of(request: Request) -> Store:
+    """The job store (open while the app runs)."""
+    return request.app.state.store
+
+
+async def authorized(request: Request) -> None:
+    """401 unless the request carries the server's API key (when it has one)."""
+    key = settings_of(request).api_key
+    if key is None:
+        return
+    given = request.headers.get("x-api-key")
+    auth = request.headers.get("authorization", "")
+    if given is None and auth.lower().startswith("bearer "):
+        given = auth[7:].strip()
+    if given is None or not hmac.compare_digest(given.encode(), key.encode()):
+        raise Problem(401, "missing or wrong API key (X-Api-Key or Authorization: Bearer)")
+
+
+async def job_row(job_id: JOB_ID, store: Annotated[Store, Depends(store_of)]) -> JobRow:
+    """The job named in the path, or 404."""
+    row = await run_in_threadpool(store.get, job_id) if _JOB_ID.fullmatch(job_id) else None
+    if row is None:
+        raise Problem(404, f"no job {job_id}")
+    return row
