@@ -122,6 +122,19 @@ class Stats:
     pose_max: NDArray[np.float64] = field(default_factory=lambda: np.full(6, -np.inf))
 
 
+def limits_of(machine: Machine) -> dict[str, float]:
+    """The machine's limit of each checked quantity but the stroke (mm, s, deg)."""
+    spec = machine.spec
+    return {
+        "speed": spec.legs.max_speed_mm_s,
+        "accel": spec.legs.max_accel_mm_s2,
+        "base_angle": spec.base.max_joint_angle_deg,
+        "plate_angle": spec.plate.max_joint_angle_deg,
+        "condition": spec.control.max_condition,
+        "clearance": spec.legs.diameter_mm,
+    }
+
+
 class Checker:
     """Checks sample blocks in order, keeping the state that spans block boundaries."""
 
@@ -134,15 +147,7 @@ class Checker:
         self.part = part
         self.m = machine
         self.dt = dt
-        spec = machine.spec
-        self.limits = {
-            "speed": spec.legs.max_speed_mm_s,
-            "accel": spec.legs.max_accel_mm_s2,
-            "base_angle": spec.base.max_joint_angle_deg,
-            "plate_angle": spec.plate.max_joint_angle_deg,
-            "condition": spec.control.max_condition,
-            "clearance": spec.legs.diameter_mm,
-        }
+        self.limits = limits_of(machine)
         self.stats = Stats()
         self.spans: list[Span] = []
         self._open: dict[tuple, _Open] = {}

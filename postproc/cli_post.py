@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from . import machine as machine_mod
+from .cli_fixture import add_fixture_argument, fixture_of
 from .errors import InputError
 from .pipeline import Job, Options
 from .sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
@@ -50,6 +51,7 @@ def register_post(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
     p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
     p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file (work offsets, G28/G30)")
+    add_fixture_argument(p)
     p.add_argument(
         "--jobs",
         type=int,
@@ -75,7 +77,8 @@ def run_post(args: argparse.Namespace) -> int:
         strict=args.strict,
         block_delete=args.block_delete,
         parameters=read_var_file(args.var) if args.var else None,
-        workers=_workers(args.jobs, program),
+        workers=workers_for(args.jobs, program),
+        fixture=fixture_of(args),
     )
     for out in (args.report, args.plot):
         if out and not Path(out).resolve().parent.is_dir():
@@ -120,7 +123,7 @@ def run_post(args: argparse.Namespace) -> int:
     return 0 if report["fits"] else 1
 
 
-def _workers(jobs: int | None, program: Path) -> int:
+def workers_for(jobs: int | None, program: Path) -> int:
     """Process count: as asked, or 2 for big programs when there is a second core."""
     if jobs is not None:
         if jobs < 1:

@@ -10,6 +10,7 @@ from pathlib import Path
 from . import machine as machine_mod
 from .canbus import bus as canbus
 from .canbus.master import Master, MasterConfig, StreamError
+from .cli_fixture import add_fixture_argument, fixture_of
 from .errors import InputError, Refused
 from .pipeline import Job, Options
 from .tracking import Tracker, stream_tracked
@@ -19,6 +20,7 @@ def add_master_arguments(p: argparse.ArgumentParser) -> None:
     """Options of the CANopen master (shared with ``hexapod hil``)."""
     p.add_argument("--machine", "-m", default="paper", help="preset or machine file")
     p.add_argument("--rate", type=float, metavar="HZ", help="cycle rate (default: the machine's)")
+    add_fixture_argument(p)
     p.add_argument(
         "--nodes",
         default="1,2,3,4,5,6",
@@ -101,7 +103,7 @@ def checked_job(args: argparse.Namespace, program: str) -> tuple[Job, machine_mo
     m = machine_mod.load(args.machine)
     if args.rate is not None and not (0 < args.rate <= 10_000):
         raise InputError("--rate must be 0..10000 Hz", "--rate")
-    opts = Options(rate_hz=args.rate)
+    opts = Options(rate_hz=args.rate, fixture=fixture_of(args))
     check = Job(program, m, opts)
     for _ in check.frames():
         pass

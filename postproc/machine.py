@@ -135,6 +135,28 @@ class Motion(_Strict):
         return data
 
 
+Range = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+class Placement(_Strict):
+    """Where ``hexapod place`` may put the program's zero: [low, high] in mm (x, y, z,
+    plate frame) and deg (c, about the plate's normal); unset ones use the defaults
+    of docs/placement.md."""
+
+    x_range: Range | None = None
+    y_range: Range | None = None
+    z_range: Range | None = None
+    c_range: Range | None = None
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Placement:
+        for name in ("x_range", "y_range", "z_range", "c_range"):
+            r = getattr(self, name)
+            if r is not None and r[0] > r[1]:
+                raise ValueError(f"{name}: low {r[0]:g} is above high {r[1]:g}")
+        return self
+
+
 class MachineSpec(_Strict):
     """The schema of a machine file, key for key."""
 
@@ -147,6 +169,7 @@ class MachineSpec(_Strict):
     tool: Tool
     control: Control = Control()
     motion: Motion = Motion()
+    placement: Placement = Placement()
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,6 +228,8 @@ class Machine:
             data[ring]["joints_mm"] = [[float(v) for v in p] for p in pts]
         if not data["description"]:
             data.pop("description")
+        if not data.get("placement"):
+            data.pop("placement", None)
         return _dump_toml(data)
 
 

@@ -23,7 +23,9 @@ from numpy.typing import NDArray
 
 from . import kinematics as kin
 from . import posemap
+from .canon import Move
 from .checks import Checker, Span, Stats
+from .fixture import Fixture
 from .gcode import GCodeWarning, parse_file, parse_text
 from .machine import Machine
 from .trajectory import Planner
@@ -59,6 +61,8 @@ class Options:
     parameters: dict[int, float] | None = None
     workers: int = 1
     """2 runs the checks in a second process beside the planner (two cores)."""
+    fixture: Fixture = field(default_factory=Fixture)
+    """Where the program's zero sits on the plate (docs/placement.md)."""
 
 
 @dataclass
@@ -104,21 +108,31 @@ class Job:
         self.options = options or Options()
         self.progress = progress
         self.dt = 1.0 / self.options.rate_hz if self.options.rate_hz else machine.cycle_s
+        # home as a plate position (where the planner starts) and as the program sees
+        # it through the fixture (where the interpreter starts)
         self.start = tuple(float(v) for v in posemap.home_position(machine))
+        self.program_start = tuple(float(v) for v in self.options.fixture.to_machine(self.start))
         self.result = Result()
 
-    def _moves(self, warn: Callable[[GCodeWarning], None]):
+    def program_moves(
+        self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
+    ) -> Iterator[Move]:
+        """The program's canonical moves from ``position`` (machine coordinates), unplaced."""
         opts = self.options
         kw = dict(
             strict=opts.strict,
             block_delete=opts.block_delete,
             parameters=opts.parameters,
-            warn=warn,
-            position=self.start,
+            warn=warn or (lambda w: None),
+            position=position,
         )
         if self.text:
             return parse_text(str(self.program), source=self.source, **kw)
         return parse_file(self.program, **kw)
+
+    def _moves(self, warn: Callable[[GCodeWarning], None]) -> Iterator[Move]:
+        moves = self.program_moves(self.program_start, warn)
+        return self.options.fixture.apply(moves, self.source)
 
     def frames(self) -> Iterator[Frame]:
         """The checked sample stream of the whole program."""
@@ -184,6 +198,7 @@ class Job:
             "program": self.source,
             "machine": m.name,
             "rate_hz": 1.0 / self.dt,
+            "fixture": self.options.fixture.as_list(),
             "fits": r.fits,
             "duration_s": r.duration,
             "samples": r.samples,

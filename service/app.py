@@ -28,6 +28,7 @@ from starlette.concurrency import run_in_threadpool
 from postproc import __version__, csvtable
 from postproc import machine as machine_mod
 from postproc.errors import InputError
+from postproc.fixture import Fixture
 from postproc.gcode import parse_file
 from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
 
@@ -87,6 +88,16 @@ class JobOptions(BaseModel):
     rate: float | None = Field(None, gt=0, le=100_000, description="sample rate in Hz")
     fit_feed: bool = False
     strict: bool = False
+    fixture: list[float] | None = Field(
+        None,
+        min_length=3,
+        max_length=4,
+        description="where the program's zero sits on the plate: x, y, z mm (plate frame) "
+        "and optionally c deg about its normal (docs/placement.md)",
+    )
+    place: bool = Field(
+        False, description="search the placement first (hexapod place) and post there"
+    )
 
 
 class Timings(BaseModel):
@@ -295,6 +306,8 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
                     ("rate", {"type": "number", "exclusiveMinimum": 0}),
                     ("fit_feed", {"type": "boolean"}),
                     ("strict", {"type": "boolean"}),
+                    ("fixture", {"type": "string", "description": "X,Y,Z[,C]"}),
+                    ("place", {"type": "boolean"}),
                     ("name", {"type": "string"}),
                 )
             ],
@@ -309,6 +322,8 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
                                 "rate": {"type": "number", "exclusiveMinimum": 0},
                                 "fit_feed": {"type": "boolean"},
                                 "strict": {"type": "boolean"},
+                                "fixture": {"type": "string", "description": "X,Y,Z[,C]"},
+                                "place": {"type": "boolean"},
                             },
                             "required": ["program", "machine"],
                         }
@@ -598,7 +613,7 @@ _FALSE = {"0", "false", "no", "off", ""}
 
 def _options(fields: dict[str, str]) -> tuple[JobOptions, str]:
     """Job options from form fields or query parameters, each one validated by name."""
-    known = {"machine", "rate", "fit_feed", "strict"}
+    known = {"machine", "rate", "fit_feed", "strict", "fixture", "place"}
     for k in fields:
         if k not in known:
             raise Problem(422, f"{k}: unknown option (known: {', '.join(sorted(known))})", field=k)
@@ -618,7 +633,12 @@ def _options(fields: dict[str, str]) -> tuple[JobOptions, str]:
                 422, "rate: must be a positive number of Hz (at most 100000)", field="rate"
             )
         out["rate"] = rate
-    for flag in ("fit_feed", "strict"):
+    if fields.get("fixture", "").strip():
+        try:
+            out["fixture"] = Fixture.parse(fields["fixture"], "fixture").as_list()
+        except InputError as exc:
+            raise Problem(422, f"fixture: {exc.message}", field="fixture") from None
+    for flag in ("fit_feed", "strict", "place"):
         v = fields.get(flag, "").strip().lower()
         if v in _TRUE:
             out[flag] = True

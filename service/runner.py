@@ -19,11 +19,14 @@ import time
 import uuid
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
 from pathlib import Path
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
+from postproc.fixture import Fixture
 from postproc.pipeline import Job, Options
+from postproc.placement import Bounds, place
 from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
 
 from .problems import from_input_error
@@ -85,17 +88,22 @@ def run_job(settings: Settings, job_id: str, worker: str) -> str:
     sinks = []
     try:
         m = resolve_machine(store, row.machine)
-        job = Job(
-            settings.programs / f"{job_id}.ngc",
-            m,
-            Options(
-                rate_hz=opts.get("rate"),
-                fit_feed=bool(opts.get("fit_feed")),
-                strict=bool(opts.get("strict")),
-            ),
-            source=row.program_name,
-            progress=progress,
+        options = Options(
+            rate_hz=opts.get("rate"),
+            fit_feed=bool(opts.get("fit_feed")),
+            strict=bool(opts.get("strict")),
+            fixture=Fixture.of(opts["fixture"]) if opts.get("fixture") else Fixture(),
         )
+        program = settings.programs / f"{job_id}.ngc"
+        placement = None
+        if opts.get("place"):
+            found = place(
+                Job(program, m, options, source=row.program_name, progress=progress),
+                Bounds.of(m),
+            )
+            placement = found.as_dict()
+            options = replace(options, fixture=found.fixture)
+        job = Job(program, m, options, source=row.program_name, progress=progress)
         sinks = [
             (open_sink(out / "legs.npy", LEG_COLUMNS), "lengths"),
             (open_sink(out / "poses.npy", POSE_COLUMNS), "pose"),
@@ -108,6 +116,8 @@ def run_job(settings: Settings, job_id: str, worker: str) -> str:
         sinks = []
         report = job.report()
         report["program"] = row.program_name
+        if placement is not None:
+            report["placement"] = placement
         part = out / "report.json.part"
         part.write_text(json.dumps(report), encoding="utf-8")
         os.replace(part, out / "report.json")

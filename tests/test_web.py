@@ -579,3 +579,19 @@ def test_api_key_field_appears_and_the_key_is_sent(browser, tmp_path):
     finally:
         browser.execute_script("sessionStorage.clear()")
         s.stop()
+
+
+@needs_browser
+def test_place_from_the_form_shows_the_placement(page, server, tmp_path):
+    from .test_place import TILT
+
+    prog = tmp_path / "tilt.ngc"
+    prog.write_text(TILT)
+    _one(page, "#place").click()
+    assert _upload(page, prog) == "succeeded"
+    job_id = page.execute_script("return location.hash.slice(5)")
+    report = httpx.get(f"{server.url}/api/v1/jobs/{job_id}/report").json()
+    shown = _one(page, "[data-testid=placement]").text
+    x, y, z, _ = report["placement"]["fixture"]
+    assert shown.startswith("Placed") and f"X {x:.3f}, Y {y:.3f}, Z {z:.3f}" in shown
+    assert report["placement"]["binding"] in shown

@@ -89,6 +89,8 @@ async function submit(event) {
   form.append("machine", $("machine").value);
   if ($("rate").value) form.append("rate", $("rate").value);
   if ($("strict").checked) form.append("strict", "true");
+  if ($("fixture").value.trim()) form.append("fixture", $("fixture").value.trim());
+  if ($("place").checked) form.append("place", "true");
   $("submit-form").querySelector("button[type=submit]").disabled = true;
   try {
     const job = await json("/api/v1/jobs", { method: "POST", body: form });
@@ -173,6 +175,7 @@ function showStatus(job) {
 
 function clearResults() {
   text($("job-verdict"), "");
+  text($("job-placement"), "");
   $("downloads").replaceChildren();
   $("violations").querySelector("tbody").replaceChildren();
   text($("violations-caption"), "");
@@ -199,6 +202,7 @@ async function results(job) {
   const n = r.violations.length;
   text(verdict, n ? `Does not fit: ${n} violation${n > 1 ? "s" : ""} over ${fmt(r.duration_s, 2)} s of motion (${r.samples.toLocaleString()} samples).`
     : `Fits: ${fmt(r.duration_s, 2)} s of motion, ${r.samples.toLocaleString()} samples at ${fmt(r.rate_hz, 0)} Hz, every limit kept.`);
+  showPlacement(r);
   showDownloads(job);
   state.spans = r.violations;
   renderViolations();
@@ -213,6 +217,18 @@ async function results(job) {
   slider.max = String(state.frames.t.length - 1);
   slider.value = "0";
   showFrame(0);
+}
+
+function showPlacement(report) {
+  const f = (report.fixture || [0, 0, 0, 0]).map((v) => fmt(v, 3));
+  const where = `X ${f[0]}, Y ${f[1]}, Z ${f[2]} mm, C ${f[3]}°`;
+  const p = report.placement;
+  if (p) {
+    const least = fmt(100 * p.margins[p.binding], 1);
+    text($("job-placement"), `Placed: the program's zero at ${where} on the plate; least margin ${least} % of its limit (${p.binding}), ${fmt(p.margin_mm, 2)} mm of stroke to spare${p.fits ? "" : "; no placement found fits"}.`);
+  } else if (report.fixture && report.fixture.some((v) => v !== 0)) {
+    text($("job-placement"), `Fixture: the program's zero at ${where} on the plate.`);
+  }
 }
 
 function showDownloads(job) {
