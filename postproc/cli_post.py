@@ -208,7 +208,8 @@ class _Progress:
         self.task = self.bar.add_task(program.name, total=max(total, 1))
         self.bar.start()
 
-    def update(self, line: int) -> None:
+    def update(self, line: int, t: float) -> None:
+        """After a block: the program line reached (the bar counts lines, not time)."""
         self.bar.update(self.task, completed=line)
 
     def close(self) -> None:

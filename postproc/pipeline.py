@@ -88,7 +88,8 @@ class Job:
     """One program on one machine. Iterate :meth:`frames` once; then read :attr:`result`.
 
     ``program`` is a path, or the program text with ``text=True``. ``progress``
-    is called with the current G-code line after every block.
+    is called with the current G-code line and the planned time reached (s) after
+    every block.
     """
 
     def __init__(
@@ -99,7 +100,7 @@ class Job:
         *,
         text: bool = False,
         source: str | None = None,
-        progress: Callable[[int], None] | None = None,
+        progress: Callable[[int, float], None] | None = None,
     ) -> None:
         self.program = program
         self.text = text
@@ -150,7 +151,7 @@ class Job:
                 checks.update(block.t, block.line, block.pos, (feats, d, lengths, pose))
                 yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
                 if self.progress is not None:
-                    self.progress(int(block.line[-1]))
+                    self.progress(int(block.line[-1]), float(block.t[-1]))
             spans, stats, limits = checks.finish()
         except BaseException:
             checks.close()

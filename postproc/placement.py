@@ -258,7 +258,7 @@ class _Carried:
         here = np.array(self.start)
         for i, ma in enumerate(self.job.program_moves(self.start)):
             if tick is not None and i % 4096 == 0:
-                tick(0)  # a heartbeat while the unplaced plan is made
+                tick(0, 0.0)  # a heartbeat while the unplaced plan is made
             before = self.last
             if other is not None:
                 try:
@@ -342,7 +342,7 @@ class Objective:
     """
 
     def __init__(
-        self, machine: Machine, samples: Samples, tick: Callable[[int], None] | None = None
+        self, machine: Machine, samples: Samples, tick: Callable[[int, float], None] | None = None
     ) -> None:
         self.m = machine
         self.tick = tick
@@ -376,7 +376,7 @@ class Objective:
         """The least normalised margin of each limit over the samples (or the core)."""
         self.evaluations += 1
         if self.tick is not None and self.evaluations % TICK == 0:
-            self.tick(0)
+            self.tick(0, 0.0)
         m = self.m
         s, core = (self.core, self.core) if coarse else (self.samples, self.core)
         n = len(s.here)
@@ -533,7 +533,7 @@ def place(job: Job, bounds: Bounds) -> Placement:
 
     ``job`` gives the program and the options (its own fixture is ignored); its
     ``progress`` callback, if any, is called with line 0 while the search runs and
-    with the verifying post's lines after.
+    as the verifying post goes after.
     """
     samples, carried = path_samples(job)
     objective = Objective(job.machine, samples, job.progress)

@@ -11,6 +11,7 @@ import asyncio
 import json
 import os
 import re
+import shutil
 import uuid
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
@@ -28,14 +29,17 @@ from starlette.concurrency import run_in_threadpool
 from postproc import __version__, csvtable
 from postproc import machine as machine_mod
 from postproc.errors import InputError
+from postproc.estimate import duration_bound
 from postproc.fixture import Fixture
 from postproc.gcode import parse_file
+from postproc.posemap import home_position
 from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
 
-from . import pages, problems, views
+from . import pages, problems, uploads, views
 from .deps import JOB_ID, authorized, job_row
+from .guards import Guards
 from .problems import Problem
-from .runner import Dispatcher, resolve_machine, result_dir
+from .runner import CapExceeded, Dispatcher, check_caps, disk_free, resolve_machine, result_dir
 from .settings import Settings
 from .store import TERMINAL, JobRow, Store, aware
 
@@ -165,6 +169,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     )
     app.state.settings = settings
     problems.install(app)
+    app.add_middleware(Guards, loopback_only=settings.loopback_only)
 
     def store() -> Store:
         return state["store"]
@@ -256,7 +261,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
                 raise Problem(422, "machine: a machine file is required", field="machine")
             raw = await upload.read(settings.max_upload + 1)
         elif ctype in ("application/toml", "text/plain", "text/x-toml", "application/x-toml"):
-            raw = await _read_body(request, settings.max_upload)
+            raw = await uploads.read_body(request.stream(), settings.max_upload)
         else:
             raise Problem(415, "send the machine file as application/toml, text/plain or multipart")
         if len(raw) > settings.max_upload:
@@ -339,16 +344,33 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         declared = request.headers.get("content-length")
         if declared and declared.isdigit() and int(declared) > settings.max_upload + (1 << 16):
             raise Problem(413, f"program over the {settings.max_upload}-byte limit")
+        free = await run_in_threadpool(disk_free, settings)
+        if free < settings.min_free_bytes:
+            raise Problem(
+                507,
+                f"the disk has {free:,} bytes free, under the {settings.min_free_bytes:,} the "
+                "service keeps: no new jobs until space is freed",
+            )
         ctype = _content_type(request)
         job_id = uuid.uuid4().hex
         tmp = settings.programs / f".{job_id}.upload"
         try:
             if ctype == "multipart/form-data":
-                fields, name = await _receive_multipart(request, tmp, settings.max_upload)
+                fields, name = await uploads.receive_multipart(
+                    request.headers["content-type"],
+                    request.stream(),
+                    tmp,
+                    settings.max_upload,
+                    "program",
+                )
             elif ctype == "text/plain":
-                fields = dict(request.query_params)
+                fields = {}
+                for k, v in request.query_params.multi_items():
+                    if k in fields:
+                        raise Problem(422, f"{k}: given more than once", field=k)
+                    fields[k] = v
                 name = fields.pop("name", None) or "program.ngc"
-                await _stream_to(request.stream(), tmp, settings.max_upload)
+                await uploads.stream_to(request.stream(), tmp, settings.max_upload)
             else:
                 raise Problem(
                     415,
@@ -358,12 +380,10 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
             _check_name(name)
             options, machine = _options(fields)
             try:
-                await run_in_threadpool(resolve_machine, store(), machine)
+                m = await run_in_threadpool(resolve_machine, store(), machine)
             except InputError as exc:
                 raise Problem(422, f"machine: {exc.message}", field="machine") from None
-            lines, size = await run_in_threadpool(
-                _validate, tmp, name, settings.sync_validate_bytes, options.strict
-            )
+            lines, size = await run_in_threadpool(_validate, tmp, name, settings, options, m)
             path = settings.programs / f"{job_id}.ngc"
             os.replace(tmp, path)
             _fsync_dir(settings.programs)
@@ -399,7 +419,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         ] = None,
         before: Annotated[datetime | None, Query(description="created before (ISO 8601)")] = None,
         limit: Annotated[int, Query(ge=1, le=500)] = 50,
-        offset: Annotated[int, Query(ge=0)] = 0,
+        offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
     ) -> JobList:
         rows, total = await run_in_threadpool(
             store().list, status, _naive(since), _naive(before), limit, offset
@@ -426,10 +446,12 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         response_class=EventSourceResponse,
         responses=PROBLEMS,
     )
-    async def job_events(job_id: JOB_ID) -> AsyncIterator[ServerSentEvent]:
+    async def job_events(
+        job_id: JOB_ID, row: Annotated[JobRow, Depends(job_row)]
+    ) -> AsyncIterator[ServerSentEvent]:
         """Progress as server-sent events: ``status`` on every change, ``progress`` while
-        running, and a last event named after the end state."""
-        row = await _get(job_id)
+        running, and a last event named after the end state (``deleted`` if the job is
+        deleted while watched). An unknown job is 404 before the stream starts."""
         seen: tuple | None = None
         while True:
             key = (row.status, round(row.progress, 3))
@@ -445,12 +467,19 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
             if row.status in TERMINAL:
                 return
             await asyncio.sleep(0.2)
-            row = await _get(job_id)
+            now = await run_in_threadpool(store().get, job_id)
+            if now is None:
+                yield ServerSentEvent(
+                    data={"id": job_id, "status": "deleted", "progress": row.progress},
+                    event="deleted",
+                )
+                return
+            row = now
 
     def _results(row: JobRow, what: str) -> Path:
         if row.status not in ("succeeded", "limits_violated"):
             raise Problem(409, f"job {row.id} is {row.status}: it has no results")
-        path = result_dir(settings, row.id) / what
+        path = result_dir(settings, row.id, row.attempts) / what
         if not path.exists():
             raise Problem(409, f"job {row.id} has no {what}")
         return path
@@ -484,6 +513,28 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
             raise Problem(409, f"job {row.id} is {row.status}: it has no report")
         return row.report
 
+    @app.post(
+        "/api/v1/jobs/{job_id}/cancel",
+        tags=["jobs"],
+        dependencies=api,
+        status_code=202,
+        response_model=JobModel,
+        responses={200: {"model": JobModel, "description": "already cancelled"}, **PROBLEMS},
+    )
+    async def cancel_job(job_id: JOB_ID) -> JSONResponse:
+        """Cancel a queued or running job (202 while it stops); a cancelled job answers
+        200, so a retried cancel is harmless; a job that ended otherwise 409."""
+        row = await _get(job_id)
+        if row.status == "cancelled":
+            return JSONResponse(_job(row).model_dump(mode="json"), status_code=200)
+        if row.status in TERMINAL:
+            raise Problem(409, f"job {row.id} already ended: {row.status}")
+        after = await run_in_threadpool(store().cancel, job_id)
+        if after != "cancelled":  # it ended between the two reads
+            raise Problem(409, f"job {row.id} already ended: {after}")
+        row = await _get(job_id)
+        return JSONResponse(_job(row).model_dump(mode="json"), status_code=202)
+
     @app.delete(
         "/api/v1/jobs/{job_id}",
         tags=["jobs"],
@@ -492,11 +543,11 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         responses=PROBLEMS,
     )
     async def delete_job(job_id: JOB_ID) -> Response:
-        """Cancel a queued or running job; delete a finished one with its results."""
+        """Delete an ended job and its files (204); a queued or running one is 409: cancel
+        it first (POST /jobs/{id}/cancel)."""
         row = await _get(job_id)
         if row.status in ("queued", "running"):
-            await run_in_threadpool(store().cancel, job_id)
-            return Response(status_code=204)
+            raise Problem(409, f"job {row.id} is {row.status}: cancel it first, then delete it")
         await run_in_threadpool(store().delete, job_id)
         await run_in_threadpool(_remove_files, settings, job_id)
         return Response(status_code=204)
@@ -556,49 +607,6 @@ def _job(row: JobRow) -> JobModel:
     )
 
 
-async def _read_body(request: Request, cap: int) -> bytes:
-    chunks, size = [], 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > cap:
-            raise Problem(413, f"body over the {cap}-byte limit")
-        chunks.append(chunk)
-    return b"".join(chunks)
-
-
-async def _stream_to(chunks, path: Path, cap: int) -> None:
-    size = 0
-    with open(path, "wb") as f:
-        async for chunk in chunks:
-            size += len(chunk)
-            if size > cap:
-                raise Problem(413, f"program over the {cap}-byte limit")
-            f.write(chunk)
-        f.flush()
-        os.fsync(f.fileno())
-
-
-async def _receive_multipart(request: Request, path: Path, cap: int) -> tuple[dict, str]:
-    try:
-        form = await request.form(max_part_size=cap + 1)
-    except Exception as exc:  # multipart parse failures of any kind
-        raise Problem(400, f"malformed multipart body: {exc}") from None
-    upload = form.get("program")
-    if upload is None or isinstance(upload, str):
-        raise Problem(422, "program: a G-code file is required in field 'program'", field="program")
-
-    async def chunks():
-        while True:
-            block = await upload.read(1 << 20)
-            if not block:
-                return
-            yield block
-
-    await _stream_to(chunks(), path, cap)
-    fields = {k: v for k, v in form.items() if isinstance(v, str)}
-    return fields, upload.filename or "program.ngc"
-
-
 def _check_name(name: str) -> None:
     """File names are only ever labels (never paths); the extension must be G-code."""
     if len(name) > 255 or any(c in name for c in "\0\r\n"):
@@ -647,11 +655,12 @@ def _options(fields: dict[str, str]) -> tuple[JobOptions, str]:
     return JobOptions(**out), machine
 
 
-def _validate(path: Path, name: str, sync_limit: int, strict: bool) -> tuple[int, int]:
-    """Cheap checks on every program, a full interpretation of small ones (400 on error).
-
-    Returns (lines, bytes).
-    """
+def _validate(
+    path: Path, name: str, settings: Settings, options: JobOptions, m: machine_mod.Machine
+) -> tuple[int, int]:
+    """Cheap checks on every program; small ones are interpreted in full while the
+    request waits (400 on a G-code error) and their duration bound held against the
+    caps (422). Returns (lines, bytes)."""
     size = path.stat().st_size
     lines = 0
     seen_code = False
@@ -669,18 +678,23 @@ def _validate(path: Path, name: str, sync_limit: int, strict: bool) -> tuple[int
                     line=lines,
                     column=256,
                 )
-            if not seen_code and raw.strip() not in (b"", b"%"):
+            if not seen_code and raw.strip().removeprefix(b"\xef\xbb\xbf") not in (b"", b"%"):
                 seen_code = True
     if not seen_code:
         raise Problem(400, "empty program: no G-code in it", "Invalid program")
-    if size <= sync_limit:
+    if size <= settings.sync_validate_bytes:
+        start = tuple(float(v) for v in home_position(m))
         try:
-            for _ in parse_file(path, strict=strict, warn=lambda w: None):
-                pass
+            moves = parse_file(path, strict=options.strict, warn=lambda w: None, position=start)
+            bound = duration_bound(m, moves, start)
         except InputError as exc:
             p = problems.from_input_error(exc, 400, "Invalid program")
             p.extra["file"] = name
             raise p from None
+        try:
+            check_caps(settings, m, bound, options.rate)
+        except CapExceeded as exc:
+            raise Problem(422, exc.problem["detail"], exc.problem["title"]) from None
     return lines, size
 
 
@@ -697,25 +711,38 @@ def _fsync_dir(path: Path) -> None:
 
 def _remove_files(settings: Settings, job_id: str) -> None:
     (settings.programs / f"{job_id}.ngc").unlink(missing_ok=True)
-    d = result_dir(settings, job_id)
-    if d.exists():
-        for p in d.iterdir():
-            p.unlink(missing_ok=True)
-        d.rmdir()
+    shutil.rmtree(settings.results / job_id, ignore_errors=True)
 
 
 def _negotiate(fmt: str | None, accept: str) -> str:
+    """The results format: ``?format=``, else the most preferred acceptable ``Accept``
+    entry (q-values honoured, q=0 refuses), else CSV; 406 when nothing offered is."""
     if fmt:
         return fmt
-    prefs = [a.split(";")[0].strip().lower() for a in accept.split(",") if a.strip()]
-    for a in prefs:
-        for kind, media in FORMATS.items():
-            if a == media or (kind == "npy" and a == "application/octet-stream"):
-                return kind
-        if a in ("*/*", "text/*", ""):
-            return "csv"
-    if not prefs:
+    offers = []
+    for order, item in enumerate(a for a in accept.split(",") if a.strip()):
+        media, *params = (p.strip() for p in item.split(";"))
+        q = 1.0
+        for p in params:
+            if p.lower().startswith("q="):
+                try:
+                    q = float(p[2:])
+                except ValueError:
+                    q = 0.0
+        offers.append((-q, order, media.lower(), q))
+    if not offers:
         return "csv"
+    refused = {media for _, _, media, q in offers if q <= 0}
+    wild = {"*/*": ("csv", "ndjson", "npy"), "text/*": ("csv",), "application/*": ("ndjson", "npy")}
+    for _, _, media, q in sorted(offers):
+        if q <= 0:
+            break
+        for kind, served in FORMATS.items():
+            if media == served or (kind == "npy" and media == "application/octet-stream"):
+                return kind
+        for kind in wild.get(media, ()):
+            if FORMATS[kind] not in refused:
+                return kind
     raise Problem(406, "results come as text/csv, application/x-ndjson or application/x-npy")
 
 

@@ -14,7 +14,10 @@ from pathlib import Path
 
 from postproc.errors import InputError
 
-from .settings import LOCAL_HOSTS, Settings
+from .settings import HEARTBEAT_S, LOCAL_HOSTS, Settings
+
+MIN_LEASE_BEATS = 3
+"""A lease must outlast this many heartbeats."""
 
 DEFAULT_OPENAPI = Path("openapi") / "openapi.json"
 
@@ -37,7 +40,31 @@ def _store_args(p: argparse.ArgumentParser) -> None:
         type=float,
         default=15.0,
         metavar="S",
-        help="seconds without a heartbeat before a running job is re-queued",
+        help="seconds without a heartbeat before a running job is re-queued (at least "
+        f"{MIN_LEASE_BEATS} heartbeats, {MIN_LEASE_BEATS * HEARTBEAT_S:g} s)",
+    )
+    d = Settings()
+    p.add_argument(
+        "--max-duration",
+        type=float,
+        default=d.max_duration_s,
+        metavar="S",
+        help="cap on a job's planned duration (default: %(default)g s)",
+    )
+    p.add_argument(
+        "--max-samples",
+        type=int,
+        default=d.max_samples,
+        metavar="N",
+        help="cap on a job's samples (default: %(default)s)",
+    )
+    p.add_argument(
+        "--min-free",
+        type=int,
+        default=d.min_free_bytes,
+        metavar="BYTES",
+        help="disk space kept free: below it new jobs are refused and running ones stop "
+        "(default: %(default)s)",
     )
 
 
@@ -47,10 +74,26 @@ def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
         if args.workers < 1:
             raise InputError("--workers must be at least 1", "--workers")
         kw["workers"] = args.workers
-    if args.lease <= 0:
-        raise InputError("--lease must be positive", "--lease")
+    if not args.lease >= MIN_LEASE_BEATS * HEARTBEAT_S:
+        raise InputError(
+            f"--lease must be at least {MIN_LEASE_BEATS * HEARTBEAT_S:g} s "
+            f"({MIN_LEASE_BEATS} heartbeats of {HEARTBEAT_S:g} s), or healthy jobs are re-queued",
+            "--lease",
+        )
+    if not args.max_duration > 0 or args.max_samples < 1 or args.min_free < 0:
+        raise InputError(
+            "--max-duration, --max-samples must be positive, --min-free not negative",
+            "--max-duration",
+        )
     return Settings(
-        data_dir=Path(args.data), db_url=args.db, lease_s=args.lease, api_key=api_key, **kw
+        data_dir=Path(args.data),
+        db_url=args.db,
+        lease_s=args.lease,
+        api_key=api_key,
+        max_duration_s=args.max_duration,
+        max_samples=args.max_samples,
+        min_free_bytes=args.min_free,
+        **kw,
     )
 
 
@@ -84,7 +127,11 @@ def _serve(args: argparse.Namespace) -> int:
             "or --no-auth to run open",
             "--host",
         )
-    settings = dataclasses.replace(_settings(args, key), max_upload=args.max_upload)
+    settings = dataclasses.replace(
+        _settings(args, key),
+        max_upload=args.max_upload,
+        loopback_only=key is None and args.host in LOCAL_HOSTS,
+    )
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )

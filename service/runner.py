@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import socket
 import threading
 import time
@@ -24,18 +25,17 @@ from pathlib import Path
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
+from postproc.estimate import DurationBound, duration_bound
 from postproc.fixture import Fixture
 from postproc.pipeline import Job, Options
 from postproc.placement import Bounds, place
 from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
 
 from .problems import from_input_error
-from .settings import Settings
+from .settings import HEARTBEAT_S, Settings
 from .store import Store
 
 log = logging.getLogger("hexapod.service")
-
-HEARTBEAT_S = 0.5
 
 
 class Cancelled(Exception):
@@ -52,8 +52,10 @@ def resolve_machine(store: Store, name: str) -> machine_mod.Machine:
     return machine_mod.from_toml(row.toml, f"machine:{name}")
 
 
-def result_dir(settings: Settings, job_id: str) -> Path:
-    return settings.results / job_id
+def result_dir(settings: Settings, job_id: str, attempt: int) -> Path:
+    """Where attempt ``attempt`` of a job writes (each attempt its own folder, so a
+    stale attempt can never overwrite or delete the files of the current one)."""
+    return settings.results / job_id / str(attempt)
 
 
 _STORES: dict[str, Store] = {}
@@ -66,25 +68,75 @@ def _store(url: str) -> Store:
     return _STORES[url]
 
 
-def run_job(settings: Settings, job_id: str, worker: str) -> str:
-    """Run one claimed job to its end state; returns that state."""
+class _Heartbeat(threading.Thread):
+    """Reports the job alive every HEARTBEAT_S from its own thread, whatever the pipeline
+    is doing; notes when the job was cancelled or taken away (``lost``)."""
+
+    def __init__(self, store: Store, job_id: str, worker: str, attempt: int) -> None:
+        super().__init__(name=f"heartbeat-{job_id}", daemon=True)
+        self.store, self.job_id, self.worker, self.attempt = store, job_id, worker, attempt
+        self.progress = 0.0
+        self.lost = threading.Event()
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        while not self.done.wait(HEARTBEAT_S):
+            try:
+                alive = self.store.heartbeat(self.job_id, self.worker, self.attempt, self.progress)
+            except Exception:  # the store is briefly unreachable: try again next beat
+                log.warning("heartbeat of job %s failed; retrying", self.job_id, exc_info=True)
+                continue
+            if not alive:
+                self.lost.set()
+                return
+
+
+class CapExceeded(Exception):
+    """The job went over a cap (duration, samples) or the disk reserve while it ran."""
+
+    def __init__(self, detail: str, title: str) -> None:
+        super().__init__(detail)
+        self.problem = {"type": "about:blank", "title": title, "status": 422, "detail": detail}
+
+
+def check_caps(settings: Settings, machine, bound: DurationBound, rate_hz: float | None) -> None:
+    """Raise :class:`CapExceeded` if the duration's lower bound is already over a cap."""
+    cycle = 1.0 / rate_hz if rate_hz else machine.cycle_s
+    if bound.total > settings.max_duration_s:
+        raise CapExceeded(
+            f"the program runs at least {bound.total:.0f} s, over the "
+            f"{settings.max_duration_s:g} s cap on a job's duration",
+            "Job over its duration cap",
+        )
+    if bound.total / cycle > settings.max_samples:
+        raise CapExceeded(
+            f"the program needs at least {bound.total / cycle:,.0f} samples, over the "
+            f"{settings.max_samples:,} cap on a job's samples",
+            "Job over its sample cap",
+        )
+
+
+def disk_free(settings: Settings) -> int:
+    """Bytes free where the results go."""
+    return shutil.disk_usage(settings.data_dir).free
+
+
+def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
+    """Run one claimed attempt of a job to its end state; returns that state.
+
+    Every write goes to this attempt's own folder, and the end state is recorded
+    only while this attempt still holds the job (the store's fence), so a job whose
+    lease expired and that runs again elsewhere never has two writers or two ends.
+    """
     store = _store(settings.database_url)
     row = store.get(job_id)
     if row is None:
         return "gone"
-    out = result_dir(settings, job_id)
+    out = result_dir(settings, job_id, attempt)
     out.mkdir(parents=True, exist_ok=True)
     opts = row.options or {}
-    total = max(row.program_lines, 1)
-    last = [0.0]
-
-    def progress(line: int) -> None:
-        t = time.monotonic()
-        if t - last[0] >= HEARTBEAT_S:
-            last[0] = t
-            if not store.heartbeat(job_id, worker, min(line / total, 0.999)):
-                raise Cancelled
-
+    beat = _Heartbeat(store, job_id, worker, attempt)
+    beat.start()
     sinks = []
     try:
         m = resolve_machine(store, row.machine)
@@ -95,6 +147,22 @@ def run_job(settings: Settings, job_id: str, worker: str) -> str:
             fixture=Fixture.of(opts["fixture"]) if opts.get("fixture") else Fixture(),
         )
         program = settings.programs / f"{job_id}.ngc"
+        probe = Job(program, m, options, source=row.program_name)
+        bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)
+        check_caps(settings, m, bound, options.rate_hz)
+
+        at = {"line": -1, "since": 0.0}  # the line last reported and the time it first was
+
+        def progress(line: int, t: float) -> None:
+            """Planned time over planned time plus the bound of what is left: the lines
+            after this one and what this one's bound has not yet used."""
+            if beat.lost.is_set():
+                raise Cancelled
+            if line != at["line"]:
+                at["line"], at["since"] = line, t
+            rest = bound.remaining(line) + max(bound.of_line(line) - (t - at["since"]), 0.0)
+            beat.progress = min(t / (t + rest), 0.999) if t + rest > 0 else 0.0
+
         placement = None
         if opts.get("place"):
             found = place(
@@ -108,7 +176,21 @@ def run_job(settings: Settings, job_id: str, worker: str) -> str:
             (open_sink(out / "legs.npy", LEG_COLUMNS), "lengths"),
             (open_sink(out / "poses.npy", POSE_COLUMNS), "pose"),
         ]
+        samples = 0
         for frame in job.frames():
+            samples += len(frame.t)
+            if frame.t[-1] > settings.max_duration_s or samples > settings.max_samples:
+                raise CapExceeded(
+                    f"planned past the caps ({settings.max_duration_s:g} s, "
+                    f"{settings.max_samples:,} samples) at line {int(frame.line[-1])}",
+                    "Job over its caps",
+                )
+            if disk_free(settings) < settings.min_free_bytes:
+                raise CapExceeded(
+                    f"the disk has less than the {settings.min_free_bytes:,} bytes the "
+                    "service keeps free; the job stopped and its partial results were removed",
+                    "Disk reserve reached",
+                )
             for sink, name in sinks:
                 sink.write(frame.t, frame.line, getattr(frame, name))
         for sink, _ in sinks:
@@ -122,13 +204,24 @@ def run_job(settings: Settings, job_id: str, worker: str) -> str:
         part.write_text(json.dumps(report), encoding="utf-8")
         os.replace(part, out / "report.json")
         status = "succeeded" if report["fits"] else "limits_violated"
-        store.finish(job_id, worker, status, report=report, progress=1.0)
+        if not store.finish(job_id, worker, attempt, status, report=report, progress=1.0):
+            raise Cancelled  # cancelled, or taken away, in the meantime: not ours to end
+        for other in settings.results.joinpath(job_id).iterdir():  # earlier attempts' leftovers
+            if other.name != str(attempt):
+                shutil.rmtree(other, ignore_errors=True)
         return status
     except Cancelled:
+        shutil.rmtree(out, ignore_errors=True)
         return "cancelled"
+    except CapExceeded as exc:
+        shutil.rmtree(out, ignore_errors=True)
+        store.finish(job_id, worker, attempt, "failed", error=exc.problem)
+        return "failed"
     except InputError as exc:
         problem = from_input_error(exc, 400, "Invalid program").body()
-        store.finish(job_id, worker, "failed", error=problem)
+        problem["file"] = row.program_name
+        shutil.rmtree(out, ignore_errors=True)
+        store.finish(job_id, worker, attempt, "failed", error=problem)
         return "failed"
     except Exception:
         log.exception("job %s failed", job_id)
@@ -138,9 +231,11 @@ def run_job(settings: Settings, job_id: str, worker: str) -> str:
             "status": 500,
             "detail": "the job failed inside the service; the server log has the details",
         }
-        store.finish(job_id, worker, "failed", error=problem)
+        shutil.rmtree(out, ignore_errors=True)
+        store.finish(job_id, worker, attempt, "failed", error=problem)
         return "failed"
     finally:
+        beat.done.set()
         for sink, _ in sinks:
             sink.abort()
 
@@ -179,11 +274,19 @@ class Dispatcher:
         self.thread.start()
 
     def stop(self) -> None:
+        """Stop claiming, put this dispatcher's running jobs back in the queue at once
+        (the fence keeps their old attempts from writing or ending them), stop the pool."""
         self.stopping.set()
         self.wake.set()
         self.thread.join(timeout=10)
+        moved = self.store.requeue_held(self.worker)
+        if moved:
+            log.info("shutting down: re-queued %s", ", ".join(moved))
         if self.pool is not None:
+            processes = list(getattr(self.pool, "_processes", {}).values())
             self.pool.shutdown(wait=False, cancel_futures=True)
+            for proc in processes:  # their jobs are queued again: do not let them run on
+                proc.terminate()
 
     @property
     def alive(self) -> bool:
@@ -218,7 +321,7 @@ class Dispatcher:
                 return
             if self.pool is None:
                 self.pool = self._new_pool()
-            fut = self.pool.submit(run_job, self.settings, row.id, self.worker)
+            fut = self.pool.submit(run_job, self.settings, row.id, self.worker, row.attempts)
             with self.lock:
                 self.inflight[row.id] = fut
             fut.add_done_callback(lambda f, job_id=row.id: self._done(job_id, f))

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
+HEARTBEAT_S = 0.5
+"""Seconds between a running job's heartbeats."""
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,14 @@ class Settings:
     sync_validate_bytes: int = 1 << 20
     """Programs up to this size are interpreted while the request waits (errors 400)."""
     max_attempts: int = 3
+    max_duration_s: float = 4 * 3600.0
+    """A job planned longer than this fails (at submission when its bound shows it)."""
+    max_samples: int = 20_000_000
+    """A job of more samples fails (about 2.6 GB of legs and poses NPY)."""
+    min_free_bytes: int = 1 << 30
+    """New jobs are refused, and a running one stops, with less than this free on disk."""
+    loopback_only: bool = False
+    """Answer only loopback Host names (a keyless server on a loopback address)."""
 
     @property
     def database_url(self) -> str:
@@ -41,6 +51,8 @@ class Settings:
         return self.data_dir / "results"
 
     def prepare(self) -> None:
-        """Create the folders."""
+        """Create the folders; remove uploads a crash left half-received."""
         for d in (self.data_dir, self.programs, self.results):
             d.mkdir(parents=True, exist_ok=True)
+        for left in self.programs.glob(".*.upload"):
+            left.unlink(missing_ok=True)

@@ -158,24 +158,35 @@ class Store:
                 return None
         return self.get(job_id)
 
-    def heartbeat(self, job_id: str, worker: str, progress: float) -> bool:
-        """Record progress; False when the job was cancelled or taken away."""
+    @staticmethod
+    def _held(job_id: str, worker: str, attempt: int):
+        """The fencing condition: this worker's current attempt of a running job."""
+        return (
+            JobRow.id == job_id,
+            JobRow.worker == worker,
+            JobRow.attempts == attempt,
+            JobRow.status == "running",
+        )
+
+    def heartbeat(self, job_id: str, worker: str, attempt: int, progress: float) -> bool:
+        """Record progress; False when the job was cancelled or taken away (a later
+        attempt, or another worker, holds it now)."""
         with self.session() as s:
             res = s.execute(
                 update(JobRow)
-                .where(JobRow.id == job_id, JobRow.worker == worker, JobRow.status == "running")
+                .where(*self._held(job_id, worker, attempt))
                 .values(heartbeat_at=now(), progress=progress)
             )
             if res.rowcount != 1:
                 return False
             return not s.scalar(select(JobRow.cancel).where(JobRow.id == job_id))
 
-    def finish(self, job_id: str, worker: str, status: str, **fields: Any) -> bool:
-        """Close a running job this worker holds."""
+    def finish(self, job_id: str, worker: str, attempt: int, status: str, **fields: Any) -> bool:
+        """Close a running job this worker's attempt holds (else nothing, and False)."""
         with self.session() as s:
             res = s.execute(
                 update(JobRow)
-                .where(JobRow.id == job_id, JobRow.worker == worker, JobRow.status == "running")
+                .where(*self._held(job_id, worker, attempt))
                 .values(status=status, finished_at=now(), **fields)
             )
             return res.rowcount == 1
@@ -209,6 +220,18 @@ class Store:
             )
             for row in rows:
                 _requeue(row, max_attempts)
+                moved.append(row.id)
+        return moved
+
+    def requeue_held(self, worker: str) -> list[str]:
+        """Running jobs ``worker`` holds back to the queue at once (it is shutting down)."""
+        moved = []
+        with self.session() as s:
+            rows = s.scalars(
+                select(JobRow).where(JobRow.status == "running", JobRow.worker == worker)
+            )
+            for row in rows:
+                row.status, row.worker, row.progress = "queued", None, 0.0
                 moved.append(row.id)
         return moved
 

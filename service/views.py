@@ -127,7 +127,7 @@ def _range(t: NDArray, t0: float | None, t1: float | None) -> tuple[int, int]:
 def _stream(settings: Settings, row: JobRow, what: str) -> NDArray:
     if row.status not in ("succeeded", "limits_violated"):
         raise Problem(409, f"job {row.id} is {row.status}: it has no results")
-    path = result_dir(settings, row.id) / what
+    path = result_dir(settings, row.id, row.attempts) / what
     if not path.exists():
         raise Problem(409, f"job {row.id} has no {what}")
     return np.load(path, mmap_mode="r")

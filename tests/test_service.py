@@ -171,9 +171,23 @@ def test_cancel_and_delete(server, tmp_path):
             files={"program": ("long.ngc", f)},
             data={"machine": "paper"},
         ).json()
-    assert httpx.delete(f"{server.url}/api/v1/jobs/{job['id']}").status_code == 204
-    assert wait_done(server.url, job["id"])["status"] == "cancelled"
-    r = httpx.get(f"{server.url}/api/v1/jobs/{job['id']}/legs")
+    base = f"{server.url}/api/v1/jobs/{job['id']}"
+    deadline = time.monotonic() + 60
+    while httpx.get(base).json()["status"] == "queued" and time.monotonic() < deadline:
+        time.sleep(0.02)
+    results = server.data / "results" / job["id"]
+    assert httpx.delete(base).status_code == 409  # running: cancel first
+    first = httpx.post(f"{base}/cancel")
+    assert first.status_code == 202 and first.json()["status"] == "cancelled"
+    again = httpx.post(f"{base}/cancel")  # a retried cancel is harmless
+    assert again.status_code == 200 and again.json()["status"] == "cancelled"
+    # the worker really stops: its files go, and nothing is written after
+    deadline = time.monotonic() + 15
+    while [p for p in results.rglob("*") if p.is_file()] and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert [p for p in results.rglob("*") if p.is_file()] == []
+    r = httpx.get(f"{base}/legs")
     assert r.status_code == 409 and r.headers["content-type"] == "application/problem+json"
     ok = httpx.post(
         f"{server.url}/api/v1/jobs?machine=paper",
@@ -181,10 +195,12 @@ def test_cancel_and_delete(server, tmp_path):
         headers={"Content-Type": "text/plain"},
     ).json()
     wait_done(server.url, ok["id"])
+    assert httpx.post(f"{server.url}/api/v1/jobs/{ok['id']}/cancel").status_code == 409
     assert httpx.delete(f"{server.url}/api/v1/jobs/{ok['id']}").status_code == 204
     assert httpx.get(f"{server.url}/api/v1/jobs/{ok['id']}").status_code == 404
     assert not (server.data / "results" / ok["id"]).exists()
     assert not (server.data / "programs" / f"{ok['id']}.ngc").exists()
+    assert httpx.delete(base).status_code == 204  # the cancelled one, ended, goes too
 
 
 def test_an_accepted_job_survives_sigkill(tmp_path):
@@ -242,7 +258,7 @@ def _text(c, body: bytes, query: str = "machine=paper"):
     return c.post(f"/api/v1/jobs?{query}", content=body, headers={"Content-Type": "text/plain"})
 
 
-def test_bad_submissions_get_problems_and_harm_nothing(client):
+def test_bad_submissions_get_problems_and_harm_nothing(client, tmp_path):
     good = _text(client, b"G1 X1 F600\nM2\n")
     assert good.status_code == 202
     cases = [
@@ -297,8 +313,9 @@ def test_bad_submissions_get_problems_and_harm_nothing(client):
     assert (line_err["line"], line_err["column"]) == (2, 7)
     jobs = client.get("/api/v1/jobs").json()
     assert jobs["total"] == 1 and jobs["items"][0]["id"] == good.json()["id"]
-    stored = client.app  # nothing else reached the folders
-    del stored
+    # nothing but the good job reached the folders: no program, no half upload, no result
+    assert [p.name for p in (tmp_path / "programs").iterdir()] == [f"{good.json()['id']}.ngc"]
+    assert list((tmp_path / "results").iterdir()) == []
 
 
 def test_uploaded_names_never_become_paths(client, tmp_path):
@@ -416,12 +433,13 @@ def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):
         row = store.claim(f"w{attempt}")
         assert row.id == job.id and row.status == "running" and row.attempts == attempt
         assert store.claim("other") is None  # nothing else queued: no double claim
-        assert store.heartbeat(job.id, f"w{attempt}", 0.5)
-        assert not store.heartbeat(job.id, "intruder", 0.6)
+        assert store.heartbeat(job.id, f"w{attempt}", attempt, 0.5)
+        assert not store.heartbeat(job.id, "intruder", attempt, 0.6)
+        assert not store.heartbeat(job.id, f"w{attempt}", attempt - 1, 0.6)  # a stale attempt
         assert store.requeue_stale(60.0, 3) == []  # lease still fresh
         with store.session() as s:  # the worker goes silent
             s.get(JobRow, job.id).heartbeat_at -= timedelta(seconds=120)
         assert store.requeue_stale(60.0, 3) == [job.id]
     final = store.get(job.id)
     assert final.status == "failed" and "stopped answering (3 attempts)" in final.error["detail"]
-    assert not store.finish(job.id, "w3", "succeeded")  # a late worker cannot revive it
+    assert not store.finish(job.id, "w3", 3, "succeeded")  # a late worker cannot revive it

@@ -22,8 +22,8 @@ __all__ = ["GCodeError", "GCodeWarning", "Interpreter", "parse_file", "parse_tex
 
 
 def parse_text(text: str, source: str = "<text>", **options: Any) -> Iterator[Move]:
-    """Canonical moves of a program given as a string."""
-    return Interpreter(source, **options).run(text.splitlines())
+    """Canonical moves of a program given as a string (a leading byte-order mark dropped)."""
+    return Interpreter(source, **options).run(text.removeprefix("\ufeff").splitlines())
 
 
 def parse_file(path: str | PathLike[str], **options: Any) -> Iterator[Move]:
@@ -37,9 +37,12 @@ def parse_file(path: str | PathLike[str], **options: Any) -> Iterator[Move]:
 
 
 def _lines(handle: TextIO, source: str) -> Iterator[str]:
-    """Lines of an open program, closed when done; bad UTF-8 becomes U+FFFD (comments only)."""
+    """Lines of an open program, closed when done; bad UTF-8 becomes U+FFFD (comments only);
+    a UTF-8 byte-order mark (as some Windows editors write) is not part of the program."""
     with handle:
         for line_no, line in enumerate(handle, 1):
+            if line_no == 1 and line.startswith("\ufeff"):
+                line = line[1:]
             if "\0" in line:
                 raise GCodeError("NUL character in program (a binary file?)", source, line_no)
             yield line

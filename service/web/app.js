@@ -409,7 +409,8 @@ function jobRow(job) {
       return text(act, "Confirm delete");
     }
     try {
-      await call(`/api/v1/jobs/${job.id}`, { method: "DELETE" });
+      if (active) await call(`/api/v1/jobs/${job.id}/cancel`, { method: "POST" });
+      else await call(`/api/v1/jobs/${job.id}`, { method: "DELETE" });
       if (!active && state.job?.id === job.id) $("job").hidden = true;
       await loadJobs();
     } catch (err) {

@@ -1,0 +1,362 @@
+"""The job service under abuse and faults: requests from elsewhere, caps, streamed
+uploads, cancel/delete semantics, fencing of stale attempts, shutdown."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from postproc import machine as machine_mod
+from postproc.estimate import duration_bound
+from postproc.gcode import parse_text
+from service import runner
+from service.app import create_app
+from service.settings import Settings
+from service.store import Store
+
+from .service_server import Server
+
+DEMO = Path(machine_mod.__file__).with_name("demo") / "pocket.ngc"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    s = Server(tmp_path_factory.mktemp("hard"), "--workers", "1").start()
+    yield s
+    s.stop()
+
+
+def _post_text(url: str, body: bytes, headers: dict | None = None, **params) -> httpx.Response:
+    return httpx.post(
+        f"{url}/api/v1/jobs",
+        params={"machine": "paper", **params},
+        content=body,
+        headers={"Content-Type": "text/plain", **(headers or {})},
+    )
+
+
+# -- requests from elsewhere ----------------------------------------------------------
+
+
+def test_cross_origin_writes_and_foreign_hosts_are_refused(server):
+    url = server.url
+    evil = {"Origin": "http://evil.example"}
+    r = _post_text(url, b"G1 X1 F600\nM2\n", evil)
+    assert r.status_code == 403 and "cross-origin" in r.json()["detail"]
+    r = httpx.post(
+        f"{url}/api/v1/machines", content="x", headers={**evil, "Content-Type": "application/toml"}
+    )
+    assert r.status_code == 403
+    assert _post_text(url, b"G1 X1 F600\nM2\n", {"Origin": "null"}).status_code == 403
+    # the server's own origin (what its web page sends) and no Origin (scripts) pass
+    own = _post_text(url, b"G1 X1 F600\nM2\n", {"Origin": url})
+    assert own.status_code == 202
+    assert _post_text(url, b"G1 X1 F600\nM2\n").status_code == 202
+    r = httpx.delete(f"{url}/api/v1/jobs/{own.json()['id']}", headers=evil)
+    assert r.status_code == 403
+    # DNS rebinding: a keyless loopback server answers only loopback names
+    r = httpx.get(f"{url}/api/v1/jobs", headers={"Host": "evil.example"})
+    assert r.status_code == 403 and r.headers["content-type"] == "application/problem+json"
+    assert (
+        httpx.get(f"{url}/api/v1/jobs", headers={"Host": f"localhost:{server.port}"}).status_code
+        == 200
+    )
+
+
+def test_a_keyed_server_answers_any_host_but_still_refuses_foreign_writes(tmp_path):
+    s = Server(tmp_path / "k", "--api-key", "k3y", "--workers", "1").start()
+    try:
+        key = {"X-Api-Key": "k3y"}
+        assert (
+            httpx.get(f"{s.url}/api/v1/jobs", headers={**key, "Host": "hexapod.lan"}).status_code
+            == 200
+        )
+        r = _post_text(s.url, b"G1 X1 F600\nM2\n", {**key, "Origin": "http://evil.example"})
+        assert r.status_code == 403
+    finally:
+        s.stop()
+
+
+# -- resource limits -------------------------------------------------------------------
+
+
+def _settings(tmp_path: Path, **kw) -> Settings:
+    s = Settings(data_dir=tmp_path, **kw)
+    s.prepare()
+    return s
+
+
+def test_a_long_dwell_is_refused_at_submission(tmp_path):
+    app = create_app(_settings(tmp_path, max_duration_s=3600.0), start_workers=False)
+    with TestClient(app) as c:
+        r = c.post(
+            "/api/v1/jobs?machine=paper",
+            content=b"G4 P100000\nM2\n",
+            headers={"Content-Type": "text/plain"},
+        )
+        assert r.status_code == 422 and "100000 s" in r.json()["detail"], r.text
+        r = c.post(
+            "/api/v1/jobs?machine=paper&rate=100000",
+            content=b"G4 P300\nM2\n",
+            headers={"Content-Type": "text/plain"},
+        )
+        assert r.status_code == 422 and "samples" in r.json()["detail"]
+    assert list((tmp_path / "programs").iterdir()) == []
+
+
+def _claimed(store: Store, settings: Settings, text: str, **options):
+    row = store.create_job(
+        machine="paper", program_name="p.ngc", program_size=len(text),
+        program_lines=text.count("\n"), options=options,
+    )  # fmt: skip
+    (settings.programs / f"{row.id}.ngc").write_text(text)
+    claimed = store.claim("w")
+    assert claimed.id == row.id
+    return claimed
+
+
+def test_caps_and_the_disk_reserve_stop_a_running_job_cleanly(tmp_path):
+    m = machine_mod.load("paper")
+    prog = "G21 G90 G94\n" + "".join(f"G1 X{10 * (k % 2)} F3000\n" for k in range(20)) + "M2\n"
+    start = (0.0, 0.0, 50.0, 0.0, 0.0, 0.0)
+    bound = duration_bound(m, parse_text(prog, position=start), start)
+    # a sample cap the bound passes but the planned motion (accelerations) does not
+    cap = int(bound.total / m.cycle_s) + 10
+    settings = _settings(tmp_path, max_samples=cap)
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, prog)
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "failed"
+    err = store.get(row.id).error
+    assert err["status"] == 422 and "caps" in err["detail"] and "line" in err["detail"]
+    assert not (settings.results / row.id / str(row.attempts)).exists()
+    # the disk reserve
+    settings = _settings(tmp_path, min_free_bytes=1 << 62)
+    row = _claimed(store, settings, "G1 X1 F600\nM2\n")
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "failed"
+    assert "Disk reserve" in store.get(row.id).error["title"]
+    app = create_app(settings, start_workers=False)
+    with TestClient(app) as c:
+        r = c.post(
+            "/api/v1/jobs?machine=paper", content=b"G1 X1\n", headers={"Content-Type": "text/plain"}
+        )
+        assert r.status_code == 507 and r.headers["content-type"] == "application/problem+json"
+
+
+def test_uploads_without_length_are_cut_at_the_cap(server, tmp_path):
+    cap = 64 << 20
+    chunk = b"G1 X1 F600\n" * 100_000  # 1.1 MB
+
+    def body():
+        for _ in range(cap // len(chunk) + 2):
+            yield chunk
+
+    before = set((server.data / "programs").iterdir())
+    r = httpx.post(
+        f"{server.url}/api/v1/jobs?machine=paper",
+        content=body(),
+        headers={"Content-Type": "text/plain"},
+        timeout=120,
+    )
+    assert r.status_code == 413, r.text
+    boundary = "b0undary"
+
+    def multipart():
+        yield (
+            f'--{boundary}\r\nContent-Disposition: form-data; name="machine"\r\n\r\npaper\r\n'
+            f'--{boundary}\r\nContent-Disposition: form-data; name="program"; filename="p.ngc"'
+            "\r\n\r\n"
+        ).encode()
+        yield from body()
+        yield f"\r\n--{boundary}--\r\n".encode()
+
+    r = httpx.post(
+        f"{server.url}/api/v1/jobs",
+        content=multipart(),
+        headers={"Content-Type": f"multipart/form-data; boundary={boundary}"},
+        timeout=120,
+    )
+    assert r.status_code == 413, r.text
+    assert set((server.data / "programs").iterdir()) == before  # nothing left behind
+
+
+def test_leftover_uploads_are_removed_at_start(tmp_path):
+    (tmp_path / "programs").mkdir(parents=True)
+    left = tmp_path / "programs" / ".0123.upload"
+    left.write_bytes(b"half")
+    create_app(Settings(data_dir=tmp_path), start_workers=False)
+    assert not left.exists()
+
+
+# -- semantics that bite clients ------------------------------------------------------
+
+
+def test_events_of_an_unknown_job_are_404_and_a_deleted_job_gets_a_last_event(tmp_path):
+    settings = _settings(tmp_path)
+    app = create_app(settings, start_workers=False)
+    with TestClient(app) as c:
+        r = c.get(f"/api/v1/jobs/{'0' * 32}/events")
+        assert r.status_code == 404 and r.headers["content-type"] == "application/problem+json"
+        job = c.post(
+            "/api/v1/jobs?machine=paper",
+            content=b"G1 X1 F600\n",
+            headers={"Content-Type": "text/plain"},
+        ).json()
+        store = Store(settings.database_url)
+        # another server on the same store deletes it while this one is watched
+        threading.Timer(0.6, store.delete, args=(job["id"],)).start()
+        with c.stream("GET", f"/api/v1/jobs/{job['id']}/events") as s:
+            text = "".join(s.iter_text())
+        events = [
+            ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("event:")
+        ]
+        assert events[0] == "status" and events[-1] == "deleted"
+
+
+def test_offsets_accept_q_values_bom_and_duplicate_fields(tmp_path):
+    settings = _settings(tmp_path)
+    app = create_app(settings, start_workers=False)
+    with TestClient(app) as c:
+        for off in (str(2**63), "1e30", "-1"):
+            assert c.get(f"/api/v1/jobs?offset={off}").status_code == 422
+        bom = c.post(
+            "/api/v1/jobs?machine=paper",
+            content=b"\xef\xbb\xbfG1 X1 F600\nM2\n",
+            headers={"Content-Type": "text/plain"},
+        )
+        assert bom.status_code == 202, bom.text
+        r = c.post(
+            "/api/v1/jobs?machine=paper&machine=paper-table2",
+            content=b"G1 X1 F600\n",
+            headers={"Content-Type": "text/plain"},
+        )
+        assert r.status_code == 422 and r.json()["field"] == "machine"
+        r = c.post(
+            "/api/v1/jobs",
+            files={"program": ("a.nc", b"G1 X1 F600\n")},
+            data={"machine": ["paper", "paper"]},
+        )
+        assert r.status_code == 422 and "more than once" in r.json()["detail"]
+    from service.app import _negotiate
+
+    assert _negotiate(None, "text/csv;q=0.5, application/x-ndjson") == "ndjson"
+    assert _negotiate(None, "application/x-npy;q=0.9, text/csv;q=0.2") == "npy"
+    assert _negotiate(None, "text/csv;q=0, */*;q=0.1") == "ndjson"
+    with pytest.raises(Exception) as e:
+        _negotiate(None, "text/csv;q=0")
+    assert getattr(e.value, "status", None) == 406
+
+
+def test_the_cli_reads_a_program_with_a_bom(tmp_path):
+    prog = tmp_path / "bom.ngc"
+    prog.write_bytes(b"\xef\xbb\xbfG1 X1 F600\nM2\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "postproc.cli", "post", str(prog)], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_g_code_error_found_while_running_names_the_file(tmp_path):
+    settings = _settings(tmp_path, sync_validate_bytes=0)
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, "G1 X1 F600\nG1 X1 X2\nM2\n")
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "failed"
+    err = store.get(row.id).error
+    assert (err["file"], err["line"], err["column"]) == ("p.ngc", 2, 7)
+
+
+def test_progress_follows_planned_time_through_a_long_dwell(tmp_path, monkeypatch):
+    settings = _settings(tmp_path)
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, "G1 X5 F600\nG4 P400\nG1 X0\nM2\n")
+    seen: list[float] = []
+    real = Store.heartbeat
+
+    def record(self, job_id, worker, attempt, progress):
+        seen.append(progress)
+        return real(self, job_id, worker, attempt, progress)
+
+    monkeypatch.setattr(runner, "HEARTBEAT_S", 0.002)
+    monkeypatch.setattr(Store, "heartbeat", record)
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "succeeded"
+    during = sorted(set(p for p in seen if 0.05 < p < 0.95))
+    assert len(during) >= 3, seen  # it moves while the line stands still (the dwell)
+    assert seen == sorted(seen)
+
+
+# -- faults -----------------------------------------------------------------------------
+
+
+def test_a_stale_attempt_neither_writes_nor_ends_the_job(tmp_path):
+    settings = _settings(tmp_path)
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, DEMO.read_text())
+    store.requeue_held("w")  # its lease is gone: another attempt takes it
+    second = store.claim("w")
+    assert second.attempts == row.attempts + 1
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "cancelled"
+    assert not (settings.results / row.id / str(row.attempts)).exists()
+    assert store.get(row.id).status == "running"  # the stale attempt did not end it
+    assert runner.run_job(settings, row.id, "w", second.attempts) == "succeeded"
+    done = store.get(row.id)
+    assert done.status == "succeeded" and done.attempts == second.attempts
+    assert [p.name for p in (settings.results / row.id).iterdir()] == [str(second.attempts)]
+
+
+def test_a_lease_under_three_heartbeats_is_refused():
+    proc = subprocess.run(
+        [sys.executable, "-m", "postproc.cli", "serve", "--lease", "1.0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and "--lease must be at least 1.5 s" in proc.stderr
+
+
+def test_sigterm_requeues_running_jobs_at_once(tmp_path):
+    k = np.arange(150_000)
+    prog = tmp_path / "big.ngc"
+    prog.write_text(
+        "G21 G90 G64 P0.01 G1 Z48 F3000\n"
+        + "".join(f"G1 X{20 * np.cos(a):.4f} Y{20 * np.sin(a):.4f}\n" for a in k * 0.0025)
+        + "M2\n"
+    )
+    s = Server(tmp_path / "data", "--workers", "1").start()
+    with prog.open("rb") as f:
+        job = httpx.post(
+            f"{s.url}/api/v1/jobs",
+            files={"program": ("big.ngc", f)},
+            data={"machine": "paper"},
+            timeout=60,
+        ).json()
+    deadline = time.monotonic() + 60
+    while httpx.get(f"{s.url}/api/v1/jobs/{job['id']}").json()["status"] == "queued":
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    os.kill(s.proc.pid, signal.SIGTERM)  # the server alone, as a service manager does
+    s.proc.wait(30)
+    row = Store(f"sqlite:///{(s.data / 'jobs.sqlite').resolve()}").get(job["id"])
+    assert row.status == "queued" and row.worker is None  # at once, not at the next start
+    s.start()
+    try:
+        deadline = time.monotonic() + 180
+        while True:
+            now = httpx.get(f"{s.url}/api/v1/jobs/{job['id']}").json()
+            if now["status"] not in ("queued", "running"):
+                break
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        assert now["status"] == "succeeded" and now["attempts"] == 2, now
+        assert json.loads(json.dumps(now["report"]))["fits"]
+    finally:
+        s.stop()
