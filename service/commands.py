@@ -44,28 +44,20 @@ def _store_args(p: argparse.ArgumentParser) -> None:
         f"{MIN_LEASE_BEATS} heartbeats, {MIN_LEASE_BEATS * HEARTBEAT_S:g} s)",
     )
     d = Settings()
-    p.add_argument(
-        "--max-duration",
-        type=float,
-        default=d.max_duration_s,
-        metavar="S",
-        help="cap on a job's planned duration (default: %(default)g s)",
-    )
-    p.add_argument(
-        "--max-samples",
-        type=int,
-        default=d.max_samples,
-        metavar="N",
-        help="cap on a job's samples (default: %(default)s)",
-    )
-    p.add_argument(
-        "--min-free",
-        type=int,
-        default=d.min_free_bytes,
-        metavar="BYTES",
-        help="disk space kept free: below it new jobs are refused and running ones stop "
-        "(default: %(default)s)",
-    )
+    for flag, kind, default, metavar, what in (
+        ("--max-duration", float, d.max_duration_s, "S", "cap on a job's planned duration, s"),
+        ("--max-samples", int, d.max_samples, "N", "cap on a job's samples"),
+        (
+            "--min-free",
+            int,
+            d.min_free_bytes,
+            "BYTES",
+            "disk space kept free: below it new jobs are refused and running ones stop",
+        ),
+    ):
+        p.add_argument(
+            flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: %(default)s)"
+        )
 
 
 def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:

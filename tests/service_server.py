@@ -71,3 +71,26 @@ class Server:
                 self.proc.wait(15)
             except subprocess.TimeoutExpired:
                 self.kill()
+
+    def submit_file(self, program: Path, machine: str = "paper") -> dict:
+        """Upload a program file as multipart; the job JSON."""
+        with program.open("rb") as f:
+            r = httpx.post(
+                f"{self.url}/api/v1/jobs",
+                files={"program": (program.name, f)},
+                data={"machine": machine},
+                timeout=60,
+            )
+        r.raise_for_status()
+        return r.json()
+
+    def wait_while(self, job_id: str, statuses: tuple[str, ...], timeout: float = 60.0) -> dict:
+        """Poll the job until its status is none of ``statuses``; the job JSON."""
+        deadline = time.monotonic() + timeout
+        while True:
+            job = httpx.get(f"{self.url}/api/v1/jobs/{job_id}", timeout=10).json()
+            if job["status"] not in statuses:
+                return job
+            if time.monotonic() > deadline:
+                raise AssertionError(f"job {job_id} still {job['status']} after {timeout} s")
+            time.sleep(0.02)

@@ -217,19 +217,8 @@ def test_an_accepted_job_survives_sigkill(tmp_path):
     )
     s = Server(tmp_path / "data", "--workers", "1", "--lease", "2").start()
     try:
-        with prog.open("rb") as f:
-            job = httpx.post(
-                f"{s.url}/api/v1/jobs",
-                files={"program": ("big.ngc", f)},
-                data={"machine": "paper"},
-                timeout=60,
-            ).json()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            now = httpx.get(f"{s.url}/api/v1/jobs/{job['id']}").json()
-            if now["status"] != "queued":
-                break
-            time.sleep(0.02)
+        job = s.submit_file(prog)
+        now = s.wait_while(job["id"], ("queued",))
         assert now["status"] == "running", now
         s.kill()
         s.start()

@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import httpx
@@ -332,30 +331,15 @@ def test_sigterm_requeues_running_jobs_at_once(tmp_path):
         + "M2\n"
     )
     s = Server(tmp_path / "data", "--workers", "1").start()
-    with prog.open("rb") as f:
-        job = httpx.post(
-            f"{s.url}/api/v1/jobs",
-            files={"program": ("big.ngc", f)},
-            data={"machine": "paper"},
-            timeout=60,
-        ).json()
-    deadline = time.monotonic() + 60
-    while httpx.get(f"{s.url}/api/v1/jobs/{job['id']}").json()["status"] == "queued":
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
+    job = s.submit_file(prog)
+    s.wait_while(job["id"], ("queued",))
     os.kill(s.proc.pid, signal.SIGTERM)  # the server alone, as a service manager does
     s.proc.wait(30)
     row = Store(f"sqlite:///{(s.data / 'jobs.sqlite').resolve()}").get(job["id"])
     assert row.status == "queued" and row.worker is None  # at once, not at the next start
     s.start()
     try:
-        deadline = time.monotonic() + 180
-        while True:
-            now = httpx.get(f"{s.url}/api/v1/jobs/{job['id']}").json()
-            if now["status"] not in ("queued", "running"):
-                break
-            assert time.monotonic() < deadline
-            time.sleep(0.2)
+        now = s.wait_while(job["id"], ("queued", "running"), timeout=180)
         assert now["status"] == "succeeded" and now["attempts"] == 2, now
         assert json.loads(json.dumps(now["report"]))["fits"]
     finally:
