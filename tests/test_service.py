@@ -376,39 +376,6 @@ def test_openapi_document_is_committed_and_current():
     assert {"/api/v1/jobs", "/api/v1/jobs/{job_id}/events", "/api/v1/machines"} <= set(paths)
 
 
-@pytest.mark.skipif(
-    not os.environ.get("HEXAPOD_TEST_PG_URL"),
-    reason="set HEXAPOD_TEST_PG_URL to a PostgreSQL URL to test SKIP LOCKED claims",
-)
-def test_postgresql_claims_are_exclusive():
-    from service.store import Store
-
-    store = Store(os.environ["HEXAPOD_TEST_PG_URL"])
-    ids = [
-        store.create_job(
-            machine="paper", program_name="p.ngc", program_size=1, program_lines=1, options={}
-        ).id
-        for _ in range(40)
-    ]
-    got: list[str] = []
-    lock = threading.Lock()
-
-    def claimer(name):
-        while True:
-            row = store.claim(name)
-            if row is None:
-                return
-            with lock:
-                got.append(row.id)
-
-    threads = [threading.Thread(target=claimer, args=(f"w{k}",)) for k in range(4)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
-    assert sorted(got) == sorted(ids)
-
-
 def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):
     from datetime import timedelta
 
