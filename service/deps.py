@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import hmac
 import re
+from collections.abc import Callable
+from pathlib import Path
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -15,6 +17,7 @@ from fastapi import Path as PathParam
 from starlette.concurrency import run_in_threadpool
 
 from .problems import Problem
+from .runner import result_dir
 from .settings import Settings
 from .store import JobRow, Store
 
@@ -32,6 +35,16 @@ def store_of(request: Request) -> Store:
     return request.app.state.store
 
 
+def wake_of(request: Request) -> Callable[[], None]:
+    """Tells this server's dispatcher (if it runs one) that a job was queued."""
+    dispatcher = getattr(request.app.state, "dispatcher", None)
+    return dispatcher.wake.set if dispatcher is not None else (lambda: None)
+
+
+SETTINGS = Annotated[Settings, Depends(settings_of)]
+STORE = Annotated[Store, Depends(store_of)]
+
+
 async def authorized(request: Request) -> None:
     """401 unless the request carries the server's API key (when it has one)."""
     key = settings_of(request).api_key
@@ -45,9 +58,22 @@ async def authorized(request: Request) -> None:
         raise Problem(401, "missing or wrong API key (X-Api-Key or Authorization: Bearer)")
 
 
-async def job_row(job_id: JOB_ID, store: Annotated[Store, Depends(store_of)]) -> JobRow:
+async def job_row(job_id: JOB_ID, store: STORE) -> JobRow:
     """The job named in the path, or 404."""
     row = await run_in_threadpool(store.get, job_id) if _JOB_ID.fullmatch(job_id) else None
     if row is None:
         raise Problem(404, f"no job {job_id}")
     return row
+
+
+ROW = Annotated[JobRow, Depends(job_row)]
+
+
+def result_file(settings: Settings, row: JobRow, what: str) -> Path:
+    """A finished job's stored result file (409 when it has none)."""
+    if row.status not in ("succeeded", "limits_violated"):
+        raise Problem(409, f"job {row.id} is {row.status}: it has no results")
+    path = result_dir(settings, row.id, row.attempts) / what
+    if not path.exists():
+        raise Problem(409, f"job {row.id} has no {what}")
+    return path

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
 HEARTBEAT_S = 0.5
+STALE_UPLOAD_S = 3600.0
+"""An upload file untouched this long is a crash's leftover."""
 """Seconds between a running job's heartbeats."""
 
 
@@ -51,8 +54,14 @@ class Settings:
         return self.data_dir / "results"
 
     def prepare(self) -> None:
-        """Create the folders; remove uploads a crash left half-received."""
+        """Create the folders; remove uploads a crash left half-received (untouched for
+        STALE_UPLOAD_S: another server on the same folder may be receiving one now)."""
         for d in (self.data_dir, self.programs, self.results):
             d.mkdir(parents=True, exist_ok=True)
+        old = time.time() - STALE_UPLOAD_S
         for left in self.programs.glob(".*.upload"):
-            left.unlink(missing_ok=True)
+            try:
+                if left.stat().st_mtime < old:
+                    left.unlink()
+            except OSError:  # gone meanwhile
+                pass

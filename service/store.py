@@ -32,9 +32,6 @@ from sqlalchemy import (
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
-TERMINAL = ("succeeded", "limits_violated", "failed", "cancelled")
-STATUSES = ("queued", "running", *TERMINAL)
-
 
 def now() -> datetime:
     """The current time, UTC, stored naive (SQLite keeps no zone; all times are UTC)."""

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import httpx
@@ -193,8 +194,12 @@ def test_leftover_uploads_are_removed_at_start(tmp_path):
     (tmp_path / "programs").mkdir(parents=True)
     left = tmp_path / "programs" / ".0123.upload"
     left.write_bytes(b"half")
+    hour_ago = time.time() - 3700
+    os.utime(left, (hour_ago, hour_ago))
+    live = tmp_path / "programs" / ".4567.upload"  # another server is receiving it now
+    live.write_bytes(b"coming")
     create_app(Settings(data_dir=tmp_path), start_workers=False)
-    assert not left.exists()
+    assert not left.exists() and live.exists()
 
 
 # -- semantics that bite clients ------------------------------------------------------
@@ -246,7 +251,7 @@ def test_offsets_accept_q_values_bom_and_duplicate_fields(tmp_path):
             data={"machine": ["paper", "paper"]},
         )
         assert r.status_code == 422 and "more than once" in r.json()["detail"]
-    from service.app import _negotiate
+    from service.formats import negotiate as _negotiate
 
     assert _negotiate(None, "text/csv;q=0.5, application/x-ndjson") == "ndjson"
     assert _negotiate(None, "application/x-npy;q=0.9, text/csv;q=0.2") == "npy"

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from postproc import machine as machine_mod
-from service.views import envelope
+from service.routers.views import envelope
 
 from .service_server import Server
 

@@ -25,11 +25,11 @@ from postproc import machine as machine_mod
 from postproc.errors import InputError
 from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
 
-from .deps import authorized, job_row, settings_of, store_of
-from .problems import Problem
-from .runner import resolve_machine, result_dir
-from .settings import Settings
-from .store import JobRow, Store
+from ..deps import ROW, SETTINGS, STORE, authorized, result_file
+from ..problems import Problem
+from ..runner import resolve_machine
+from ..settings import Settings
+from ..store import JobRow, Store
 
 MAX_POINTS = 5000
 """Most buckets an envelope has (a plot a few thousand pixels wide needs no more)."""
@@ -125,12 +125,7 @@ def _range(t: NDArray, t0: float | None, t1: float | None) -> tuple[int, int]:
 
 
 def _stream(settings: Settings, row: JobRow, what: str) -> NDArray:
-    if row.status not in ("succeeded", "limits_violated"):
-        raise Problem(409, f"job {row.id} is {row.status}: it has no results")
-    path = result_dir(settings, row.id, row.attempts) / what
-    if not path.exists():
-        raise Problem(409, f"job {row.id} has no {what}")
-    return np.load(path, mmap_mode="r")
+    return np.load(result_file(settings, row, what), mmap_mode="r")
 
 
 def _machine(store: Store, name: str) -> machine_mod.Machine:
@@ -148,9 +143,6 @@ POINTS = Annotated[int, Query(ge=1, le=MAX_POINTS, description="most buckets")]
 FRAMES = Annotated[int, Query(ge=1, le=MAX_FRAMES, description="most frames")]
 T0 = Annotated[float | None, Query(ge=0, le=1e9, description="from this time (s)")]
 T1 = Annotated[float | None, Query(ge=0, le=1e9, description="to this time (s)")]
-SETTINGS = Annotated[Settings, Depends(settings_of)]
-STORE = Annotated[Store, Depends(store_of)]
-ROW = Annotated[JobRow, Depends(job_row)]
 
 
 @router.get(

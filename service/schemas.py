@@ -1,0 +1,150 @@
+"""The API's models at the edge: what requests may hold and responses do (they are the
+OpenAPI document's schemas), and the one job-status type the store uses too."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal, get_args
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from postproc.errors import InputError
+from postproc.fixture import Fixture
+
+from .problems import Problem
+
+JobStatus = Literal["queued", "running", "succeeded", "limits_violated", "failed", "cancelled"]
+STATUSES: tuple[str, ...] = get_args(JobStatus)
+TERMINAL: tuple[str, ...] = ("succeeded", "limits_violated", "failed", "cancelled")
+
+
+class ProblemModel(BaseModel):
+    """RFC 9457 problem details; G-code errors add ``line``, ``column`` and ``file``,
+    option and machine-file errors ``field``, request validation ``errors``."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    line: int | None = None
+    column: int | None = None
+    file: str | None = None
+    field: str | None = None
+    errors: list[dict[str, str]] | None = None
+
+
+class MachineSummary(BaseModel):
+    name: str
+    source: Literal["preset", "registered"]
+    description: str = ""
+
+
+class MachineList(BaseModel):
+    machines: list[MachineSummary]
+
+
+class MachineDetail(MachineSummary):
+    spec: dict[str, Any]
+    toml: str
+
+
+class ProgramInfo(BaseModel):
+    name: str
+    size: int
+    lines: int
+
+
+class JobOptions(BaseModel):
+    """A job's options, as form fields or query parameters (text) or stored (JSON)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    rate: float | None = Field(None, gt=0, le=100_000, description="sample rate in Hz")
+    fit_feed: bool = Field(False, description="accepted, a no-op: the planner fits feeds")
+    strict: bool = Field(False, description="unknown M-codes are errors")
+    fixture: list[float] | None = Field(
+        None,
+        min_length=3,
+        max_length=4,
+        description="where the program's zero sits on the plate: x, y, z mm (plate frame) "
+        "and optionally c deg about its normal (docs/placement.md); as a form field or "
+        "query parameter the text X,Y,Z[,C]",
+    )
+    place: bool = Field(
+        False, description="search the placement first (hexapod place) and post there"
+    )
+
+    @field_validator("fixture", mode="before")
+    @classmethod
+    def _fixture_text(cls, v: Any) -> Any:
+        if isinstance(v, str):
+            try:
+                return Fixture.parse(v, "fixture").as_list()
+            except InputError as exc:
+                raise ValueError(exc.message) from None
+        return v
+
+    @classmethod
+    def from_fields(cls, fields: dict[str, str]) -> tuple[JobOptions, str]:
+        """(options, machine) from text fields; 422 naming the field and the rule."""
+        fields = dict(fields)
+        machine = fields.pop("machine", "").strip()
+        if not machine:
+            raise Problem(
+                422, "machine: required (a preset or registered machine name)", field="machine"
+            )
+        given = {k: v for k, v in fields.items() if v.strip() != ""}
+        try:
+            return cls.model_validate(given), machine
+        except ValidationError as exc:
+            e = exc.errors()[0]
+            name = str(e["loc"][0]) if e["loc"] else ""
+            if e["type"] == "extra_forbidden":
+                known = ", ".join(["machine", *cls.model_fields])
+                message = f"unknown option (known: {known})"
+            elif e["type"] == "float_parsing":
+                message = f"{given[name]!r} is not a number"
+            elif e["type"] == "bool_parsing":
+                message = f"{given[name]!r} is not a boolean"
+            elif name == "rate":
+                message = "must be a positive number of Hz (at most 100000)"
+            else:
+                message = e["msg"].removeprefix("Value error, ")
+            raise Problem(422, f"{name}: {message}", field=name) from None
+
+
+class Timings(BaseModel):
+    queued_s: float | None = None
+    run_s: float | None = None
+
+
+class JobModel(BaseModel):
+    id: str
+    status: JobStatus
+    machine: str
+    program: ProgramInfo
+    options: JobOptions
+    progress: float = Field(ge=0, le=1)
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    timings: Timings
+    attempts: int
+    error: dict[str, Any] | None = None
+    report: dict[str, Any] | None = None
+    links: dict[str, str]
+
+
+class JobList(BaseModel):
+    items: list[JobModel]
+    total: int
+    limit: int
+    offset: int
+
+
+def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the problems a route answers with."""
+    return {
+        code: {"model": ProblemModel, "content": {"application/problem+json": {}}} for code in codes
+    }
