@@ -12,6 +12,7 @@ from .cli_post import DEMO, workers_for
 from .errors import InputError
 from .pipeline import Job, Options
 from .placement import Bounds, Placement, place
+from .trajectory import RATE_HZ
 
 
 def register_place(sub: argparse._SubParsersAction) -> None:
@@ -69,8 +70,8 @@ def run_place(args: argparse.Namespace) -> int:
     """Search, verify, print; exit 0 if the placement fits, 1 if none found does."""
     from .gcode import read_var_file
 
-    if args.rate is not None and not (0 < args.rate <= 100_000):
-        raise InputError("--rate must be a positive number of Hz (at most 100000)", "--rate")
+    if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
+        raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")
     program = Path(args.program) if args.program else DEMO
     m = machine_mod.load(args.machine)
     bounds = Bounds.of(

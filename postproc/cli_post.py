@@ -13,6 +13,7 @@ from .cli_fixture import add_fixture_argument, fixture_of
 from .errors import InputError
 from .pipeline import Job, Options
 from .sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
+from .trajectory import RATE_HZ
 
 DEMO = Path(__file__).with_name("demo") / "pocket.ngc"
 
@@ -67,8 +68,8 @@ def run_post(args: argparse.Namespace) -> int:
     from .gcode import read_var_file
     from .plot import Envelope, plot_extensions
 
-    if args.rate is not None and not (0 < args.rate <= 100_000):
-        raise InputError("--rate must be a positive number of Hz (at most 100000)", "--rate")
+    if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
+        raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")
     program = Path(args.program) if args.program else DEMO
     m = machine_mod.load(args.machine)
     opts = Options(

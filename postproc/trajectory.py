@@ -47,6 +47,9 @@ from .path import (
 from .rotation import matrix_from_rpy
 from .topp import solve
 
+RATE_HZ = (1.0, 100_000.0)
+"""The sample rates a job may ask for (Hz): the planner's time step must be finite and
+a cycle no longer than a second."""
 PLAN_MARGIN = 0.99
 """Leg and axis speeds and accelerations are planned at this share of their limits,
 for the stretches between the grid points where the constraints are enforced."""

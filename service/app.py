@@ -46,6 +46,8 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         version=__version__,
         summary="G-code to hexapod leg-length streams, as jobs.",
         lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     problems.install(app)
@@ -53,4 +55,33 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     for router in (health.router, machines.router, jobs.router, views.router):
         app.include_router(router)
     pages.mount(app)
+    _true_openapi(app, keyed=settings.api_key is not None)
     return app
+
+
+def _true_openapi(app: FastAPI, keyed: bool) -> None:
+    """The document as the server answers: a 422 is problem+json (not FastAPI's default
+    validation body), and a server without a key asks for none."""
+    build = app.openapi
+
+    def openapi() -> dict:
+        doc = build()
+        for item in doc.get("paths", {}).values():
+            for op in item.values():
+                bad = op.get("responses", {}).get("422")
+                if bad is not None:
+                    bad["content"] = {
+                        "application/problem+json": {
+                            "schema": {"$ref": "#/components/schemas/ProblemModel"}
+                        }
+                    }
+                if not keyed:
+                    op.pop("security", None)
+        schemas = doc.get("components", {}).get("schemas", {})
+        for unused in ("HTTPValidationError", "ValidationError"):
+            schemas.pop(unused, None)
+        if not keyed:
+            doc.get("components", {}).pop("securitySchemes", None)
+        return doc
+
+    app.openapi = openapi

@@ -160,11 +160,13 @@ def _worker(args: argparse.Namespace) -> int:
 
 
 def openapi_document() -> dict:
-    """The OpenAPI document of the app (built without starting workers)."""
+    """The OpenAPI document of the app as a server with an API key serves it (the key's
+    schemes documented), built without starting workers."""
     from .app import create_app
 
     with tempfile.TemporaryDirectory() as tmp:
-        return create_app(Settings(data_dir=Path(tmp)), start_workers=False).openapi()
+        settings = Settings(data_dir=Path(tmp), api_key="documented")
+        return create_app(settings, start_workers=False).openapi()
 
 
 def register_openapi(sub: argparse._SubParsersAction) -> None:

@@ -14,6 +14,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 from fastapi import Path as PathParam
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from starlette.concurrency import run_in_threadpool
 
 from .problems import Problem
@@ -45,15 +46,21 @@ SETTINGS = Annotated[Settings, Depends(settings_of)]
 STORE = Annotated[Store, Depends(store_of)]
 
 
-async def authorized(request: Request) -> None:
-    """401 unless the request carries the server's API key (when it has one)."""
+API_KEY = APIKeyHeader(name="X-Api-Key", auto_error=False, description="the server's API key")
+BEARER = HTTPBearer(auto_error=False, description="the server's API key as a bearer token")
+
+
+async def authorized(
+    request: Request,
+    key_header: Annotated[str | None, Depends(API_KEY)],
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(BEARER)],
+) -> None:
+    """401 unless the request carries the server's API key (when it has one), as
+    ``X-Api-Key`` or ``Authorization: Bearer``."""
     key = settings_of(request).api_key
     if key is None:
         return
-    given = request.headers.get("x-api-key")
-    auth = request.headers.get("authorization", "")
-    if given is None and auth.lower().startswith("bearer "):
-        given = auth[7:].strip()
+    given = key_header if key_header is not None else (bearer.credentials if bearer else None)
     if given is None or not hmac.compare_digest(given.encode(), key.encode()):
         raise Problem(401, "missing or wrong API key (X-Api-Key or Authorization: Bearer)")
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from fastapi import APIRouter
-from fastapi.responses import FileResponse
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 WEB = Path(__file__).parent / "web"
@@ -44,7 +45,32 @@ class _Files(StaticFiles):
         return response
 
 
+@router.get("/docs")
+async def swagger_ui() -> HTMLResponse:
+    """Swagger UI from the packaged copy (web/vendor), not a CDN: it works offline."""
+    return get_swagger_ui_html(
+        openapi_url="/openapi.json",
+        title="hexapod-post API",
+        swagger_js_url="/ui/vendor/swagger-ui/swagger-ui-bundle.js",
+        swagger_css_url="/ui/vendor/swagger-ui/swagger-ui.css",
+        swagger_favicon_url="/ui/vendor/swagger-ui/favicon-32x32.png",
+    )
+
+
+@router.get("/redoc")
+async def redoc() -> HTMLResponse:
+    """ReDoc from the packaged copy, without web fonts from elsewhere."""
+    return get_redoc_html(
+        openapi_url="/openapi.json",
+        title="hexapod-post API",
+        redoc_js_url="/ui/vendor/redoc/redoc.standalone.js",
+        redoc_favicon_url="/ui/vendor/swagger-ui/favicon-32x32.png",
+        with_google_fonts=False,
+    )
+
+
 def mount(app) -> None:
-    """Serve the page at / and its files at /ui."""
+    """Serve the page at /, its files at /ui, and the API documentation at /docs and
+    /redoc (the app is created with FastAPI's own documentation routes off)."""
     app.include_router(router)
     app.mount("/ui", _Files(directory=WEB), name="ui")

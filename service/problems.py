@@ -75,6 +75,19 @@ def respond(problem: Problem, request: Request | None = None, headers: dict | No
     )
 
 
+def _allowed(app: FastAPI, request: Request) -> list[str]:
+    """Every method some route serves at this path (Starlette's own 405 names only the
+    first route's, though several routes may share a path)."""
+    from starlette.routing import Match
+
+    methods: set[str] = set()
+    for route in app.routes:
+        match, _ = route.matches({**request.scope, "method": "GET"})
+        if match != Match.NONE and getattr(route, "methods", None):
+            methods |= set(route.methods)
+    return sorted(methods)
+
+
 def install(app: FastAPI) -> None:
     """Turn every kind of failure into problem+json."""
 
@@ -98,7 +111,10 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
-        return respond(Problem(exc.status_code, str(exc.detail)), request)
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(_allowed(app, request))
+        return respond(Problem(exc.status_code, str(exc.detail)), request, headers)
 
     @app.exception_handler(Exception)
     async def _crash(request: Request, exc: Exception):

@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from postproc.errors import InputError
 from postproc.fixture import Fixture
+from postproc.trajectory import RATE_HZ
 
 from .problems import Problem
 
@@ -60,7 +61,9 @@ class JobOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    rate: float | None = Field(None, gt=0, le=100_000, description="sample rate in Hz")
+    rate: float | None = Field(
+        None, ge=RATE_HZ[0], le=RATE_HZ[1], description="sample rate in Hz (1 to 100000)"
+    )
     fit_feed: bool = Field(False, description="accepted, a no-op: the planner fits feeds")
     strict: bool = Field(False, description="unknown M-codes are errors")
     fixture: list[float] | None = Field(
@@ -108,7 +111,7 @@ class JobOptions(BaseModel):
             elif e["type"] == "bool_parsing":
                 message = f"{given[name]!r} is not a boolean"
             elif name == "rate":
-                message = "must be a positive number of Hz (at most 100000)"
+                message = f"must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz"
             else:
                 message = e["msg"].removeprefix("Value error, ")
             raise Problem(422, f"{name}: {message}", field=name) from None

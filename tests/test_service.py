@@ -264,7 +264,11 @@ def test_bad_submissions_get_problems_and_harm_nothing(client, tmp_path):
             422,
             "rate: 'abc' is not a number",
         ),
-        (_text(client, b"G1 X1 F1\n", "machine=paper&rate=-5"), 422, "rate: must be a positive"),
+        (
+            _text(client, b"G1 X1 F1\n", "machine=paper&rate=-5"),
+            422,
+            "rate: must be 1 to 100000 Hz",
+        ),
         (_text(client, b"G1 X1 F1\n", "machine=paper&fit_feed=maybe"), 422, "fit_feed:"),
         (_text(client, b"G1 X1 F1\n", "machine=paper&colour=red"), 422, "colour: unknown option"),
         (_text(client, b"G1 X1 F1\n", "machine=paper&name=part.txt"), 415, "expected one of"),

@@ -242,7 +242,8 @@ def _requests(d) -> list[str]:
 def _foreign_requests(d, origin: str) -> list[str]:
     urls = _requests(d)
     assert urls, "the performance log saw no requests at all"
-    return [u for u in urls if not u.startswith(origin + "/")]
+    # data: and blob: URLs are content the page already holds: nothing leaves the machine
+    return [u for u in urls if not u.startswith((origin + "/", "data:", "blob:"))]
 
 
 def _shot(d, name: str, css: str | None = None) -> None:
@@ -595,3 +596,14 @@ def test_place_from_the_form_shows_the_placement(page, server, tmp_path):
     x, y, z, _ = report["placement"]["fixture"]
     assert shown.startswith("Placed") and f"X {x:.3f}, Y {y:.3f}, Z {z:.3f}" in shown
     assert report["placement"]["binding"] in shown
+
+
+@needs_browser
+def test_api_documentation_renders_offline(page, server):
+    """Swagger UI and ReDoc come from the package: they render, and ask nothing elsewhere."""
+    page.get(server.url + "/docs")
+    _wait(page, lambda d: _q(d, ".swagger-ui .info .title"), 30)
+    assert "hexapod-post" in _one(page, ".swagger-ui .info .title").text
+    page.get(server.url + "/redoc")
+    _wait(page, lambda d: _q(d, "h1"), 30)
+    assert "hexapod-post" in _one(page, "h1").text

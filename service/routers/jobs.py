@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import re
 import shutil
 import uuid
 from collections.abc import AsyncIterator, Callable, Sequence
@@ -19,6 +20,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 from fastapi.sse import EventSourceResponse, ServerSentEvent
+from pydantic import BeforeValidator
 from starlette.concurrency import run_in_threadpool
 
 from postproc import machine as machine_mod
@@ -51,6 +53,16 @@ EXTENSIONS = (".nc", ".ngc", ".tap", ".gcode")
 WAKE = Annotated[Callable[[], None], Depends(wake_of)]
 
 
+def _iso_only(v: Any) -> Any:
+    """A date-time as ISO 8601 text only (pydantic would also take a number of seconds)."""
+    if isinstance(v, str) and re.fullmatch(r"[+-]?\d+(\.\d*)?([eE][+-]?\d+)?", v.strip()):
+        raise ValueError("expected an ISO 8601 date-time, e.g. 2026-01-31T12:00:00Z")
+    return v
+
+
+ISO_TIME = Annotated[datetime, BeforeValidator(_iso_only)]
+
+
 def _field_schemas() -> dict[str, dict[str, Any]]:
     """The submission's text fields, from :class:`JobOptions` (machine first)."""
     out: dict[str, dict[str, Any]] = {
@@ -69,6 +81,9 @@ def _field_schemas() -> dict[str, dict[str, Any]]:
 
 
 FIELDS = _field_schemas()
+FIELDS["machine"]["example"] = "paper"
+EXAMPLE = "G21 G90 G94\nG1 X10 Y5 F600\nG2 X20 Y5 I5 J0\nM2\n"
+"""A valid program: the documented example, which API fuzzers submit as a real job."""
 LOCATION = {"Location": {"schema": {"type": "string"}, "description": "the job's URL"}}
 JOB_LINKS = {
     name: {"operationId": op, "parameters": {"job_id": "$response.body#/id"}}
@@ -80,6 +95,9 @@ JOB_LINKS = {
         ("report", "job_report"),
         ("cancel", "cancel_job"),
         ("delete", "delete_job"),
+        ("program", "job_program"),
+        ("envelope", "job_envelope"),
+        ("frames", "job_frames"),
     )
 }
 
@@ -159,7 +177,7 @@ def _json(row: JobRow, status: int, **headers: str) -> JSONResponse:
                         "required": ["program", "machine"],
                     }
                 },
-                "text/plain": {"schema": {"type": "string"}},
+                "text/plain": {"schema": {"type": "string"}, "example": EXAMPLE},
             },
             "required": True,
         },
@@ -227,8 +245,12 @@ async def submit(request: Request, settings: SETTINGS, store: STORE, wake: WAKE)
 async def list_jobs(
     store: STORE,
     status: Annotated[JobStatus | None, Query(description="only jobs in this state")] = None,
-    since: Annotated[datetime | None, Query(description="created at or after (ISO 8601)")] = None,
-    before: Annotated[datetime | None, Query(description="created before (ISO 8601)")] = None,
+    since: Annotated[
+        ISO_TIME | None, Query(description="created at or after (ISO 8601 date-time)")
+    ] = None,
+    before: Annotated[
+        ISO_TIME | None, Query(description="created before (ISO 8601 date-time)")
+    ] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> JobList:

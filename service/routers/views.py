@@ -28,6 +28,7 @@ from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
 from ..deps import ROW, SETTINGS, STORE, authorized, result_file
 from ..problems import Problem
 from ..runner import resolve_machine
+from ..schemas import problems
 from ..settings import Settings
 from ..store import JobRow, Store
 
@@ -41,7 +42,7 @@ DIGITS = 4
 """Decimals (mm) the viewing data is rounded to: 0.1 µm."""
 
 router = APIRouter(prefix="/api/v1", dependencies=[Depends(authorized)])
-PROBLEMS = {code: {"content": {"application/problem+json": {}}} for code in (401, 404, 409, 422)}
+PROBLEMS = problems(401, 404, 409, 422)
 
 
 class Envelope(BaseModel):
@@ -147,6 +148,7 @@ T1 = Annotated[float | None, Query(ge=0, le=1e9, description="to this time (s)")
 
 @router.get(
     "/jobs/{job_id}/program",
+    operation_id="job_program",
     tags=["jobs"],
     response_class=FileResponse,
     responses={**PROBLEMS, 200: {"content": {"text/plain": {}}}},
@@ -159,7 +161,9 @@ async def job_program(row: ROW, settings: SETTINGS) -> FileResponse:
     return FileResponse(path, media_type="text/plain; charset=utf-8")
 
 
-@router.get("/jobs/{job_id}/legs/envelope", tags=["jobs"], responses=PROBLEMS)
+@router.get(
+    "/jobs/{job_id}/legs/envelope", operation_id="job_envelope", tags=["jobs"], responses=PROBLEMS
+)
 async def job_envelope(
     row: ROW, settings: SETTINGS, store: STORE, points: POINTS = 1000, t0: T0 = None, t1: T1 = None
 ) -> Envelope:
@@ -188,7 +192,7 @@ async def job_envelope(
     return await run_in_threadpool(compute)
 
 
-@router.get("/jobs/{job_id}/frames", tags=["jobs"], responses=PROBLEMS)
+@router.get("/jobs/{job_id}/frames", operation_id="job_frames", tags=["jobs"], responses=PROBLEMS)
 async def job_frames(
     row: ROW, settings: SETTINGS, store: STORE, points: FRAMES = 600, t0: T0 = None, t1: T1 = None
 ) -> Frames:
