@@ -32,6 +32,8 @@ from sqlalchemy import (
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
+from .schemas import JobStatus
+
 
 def now() -> datetime:
     """The current time, UTC, stored naive (SQLite keeps no zone; all times are UTC)."""
@@ -113,7 +115,7 @@ class Store:
 
     def list(
         self,
-        status: str | None,
+        status: JobStatus | None,
         since: datetime | None,
         before: datetime | None,
         limit: int,
@@ -178,7 +180,9 @@ class Store:
                 return False
             return not s.scalar(select(JobRow.cancel).where(JobRow.id == job_id))
 
-    def finish(self, job_id: str, worker: str, attempt: int, status: str, **fields: Any) -> bool:
+    def finish(
+        self, job_id: str, worker: str, attempt: int, status: JobStatus, **fields: Any
+    ) -> bool:
         """Close a running job this worker's attempt holds (else nothing, and False)."""
         with self.session() as s:
             res = s.execute(
@@ -188,7 +192,7 @@ class Store:
             )
             return res.rowcount == 1
 
-    def cancel(self, job_id: str) -> str | None:
+    def cancel(self, job_id: str) -> JobStatus | None:
         """Cancel a queued or running job; its status afterwards (None if unknown)."""
         with self.session() as s:
             row = s.get(JobRow, job_id, with_for_update=True)

@@ -349,3 +349,29 @@ def test_sigterm_requeues_running_jobs_at_once(tmp_path):
         assert json.loads(json.dumps(now["report"]))["fits"]
     finally:
         s.stop()
+
+
+def test_the_heartbeat_beats_while_the_pipeline_is_busy(tmp_path, monkeypatch):
+    """A job stuck in one long step (no progress callback for a while) stays alive."""
+    from postproc.pipeline import Job
+
+    settings = _settings(tmp_path)
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, "G1 X1 F600\nM2\n")
+    beats: list[float] = []
+    real_beat, real_frames = Store.heartbeat, Job.frames
+
+    def beat(self, *args):
+        beats.append(time.monotonic())
+        return real_beat(self, *args)
+
+    def slow_frames(self):
+        time.sleep(1.0)  # a long step: parsing or planning a huge block
+        yield from real_frames(self)
+
+    monkeypatch.setattr(runner, "HEARTBEAT_S", 0.05)
+    monkeypatch.setattr(Store, "heartbeat", beat)
+    monkeypatch.setattr(Job, "frames", slow_frames)
+    t0 = time.monotonic()
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "succeeded"
+    assert sum(1 for b in beats if b - t0 < 1.0) >= 10  # beating all through the sleep
