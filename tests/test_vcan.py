@@ -2,14 +2,16 @@
 
 The guest (tests/vcan/run-vm.sh) boots a stock Debian kernel, which has SocketCAN,
 with this machine's file system read-only; tests/vcan/guest.sh runs the two
-processes there at 50 Hz (Python is ~12x slower under emulation) with the SYNC
-from python-can's send_periodic (the kernel's BCM), and records the bus with
+processes there at a cycle that follows the guest's measured speed (50 Hz when Python
+runs its usual ~12x slower under emulation) with the SYNC from python-can's
+send_periodic (the kernel's BCM), and records the bus with
 candump. Here the log is decoded with the project's DBC and compared with the
 setpoints the pipeline plans for the same program.
 """
 
 import itertools
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -25,10 +27,28 @@ from postproc.canbus import protocol as p
 from postproc.canbus.master import Setpoints
 
 HERE = Path(__file__).parent / "vcan"
-RATE = 50
-DETECT_CYCLES = 12
-"""Stated bound: a killed simulator is detected within this many cycles of its last frame
-(three 50 ms heartbeat periods are 7.5 cycles at 50 Hz; the rest is emulation slack)."""
+BASE_RATE = 50
+"""The cycle (Hz) when the guest runs at its usual speed, about SLOWDOWN times slower
+than the host; a slower guest (a busy host) gets a proportionally slower cycle, down to
+MIN_RATE, so the timing margins follow the guest's measured speed."""
+SLOWDOWN = 12
+MIN_RATE = 10
+HEARTBEAT_TIMEOUT_S = 0.150
+"""The master's: three of the drives' 50 ms heartbeat periods."""
+SLACK_CYCLES = 4.5
+"""Emulation slack on top of the heartbeat timeout when detecting a killed simulator."""
+
+
+def detect_cycles(rate: int) -> int:
+    """Stated bound: a killed simulator is detected within this many cycles of its last
+    frame (the heartbeat timeout in cycles plus the slack: 12 at 50 Hz)."""
+    return math.ceil(HEARTBEAT_TIMEOUT_S * rate + SLACK_CYCLES)
+
+
+def rate_of(guest: Path) -> int:
+    """The cycle the guest chose from its calibration."""
+    return int((guest / "calibration").read_text().split()[1])
+
 
 pytestmark = pytest.mark.skipif(
     os.geteuid() != 0 or shutil.which("apt-get") is None,
@@ -42,7 +62,14 @@ def guest(tmp_path_factory):
     prog, long = out / "short.ngc", out / "long.ngc"
     prog.write_text("G21 G90 G1 X2 F600\nG1 Y1\nG1 X0 Y0\nM2\n")
     long.write_text("G21 G90 G1 X20 F300\nG1 Y10\nG1 X0 Y0\nM2\n")
-    (out / "job.env").write_text(f"PY={sys.executable}\nPROG={prog}\nLONG={long}\nRATE={RATE}\n")
+    cal = subprocess.run(
+        [sys.executable, str(HERE / "calibrate.py")], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    (out / "job.env").write_text(
+        f"PY={sys.executable}\nPROG={prog}\nLONG={long}\nHOST_CAL={cal}\n"
+        f"CALIBRATE={HERE / 'calibrate.py'}\nBASE_RATE={BASE_RATE}\nSLOWDOWN={SLOWDOWN}\n"
+        f"MIN_RATE={MIN_RATE}\n"
+    )
     run = subprocess.run(
         ["bash", str(HERE / "run-vm.sh"), str(HERE / "guest.sh"), str(out)],
         capture_output=True,
@@ -97,7 +124,9 @@ def test_job_runs_to_the_end_on_vcan0(guest):
     on_bus = sum(fed) / len(fed)
     master_share, jitter = report["on_time_share"], report["jitter_p99_ms"]
     print(
-        f"vcan0 at {RATE} Hz: {report['cycles']} cycles, on time {100 * master_share:.1f} %"
+        f"vcan0 at {rate_of(guest)} Hz (guest calibration "
+        f"{(guest / 'calibration').read_text().split()[0]} s): "
+        f"{report['cycles']} cycles, on time {100 * master_share:.1f} %"
         f" (master), {100 * on_bus:.1f} % (bus log), SYNC jitter p99 {jitter:.2f} ms"
     )
     assert on_bus >= report["on_time_share"] - 2 / len(fed)
@@ -115,7 +144,7 @@ def test_every_rpdo_is_the_planned_setpoint_in_order(guest, tmp_path):
             "post",
             str(guest / "short.ngc"),
             "--rate",
-            str(RATE),
+            str(rate_of(guest)),
             "-o",
             str(ref),
         ],
@@ -156,4 +185,4 @@ def test_killing_the_simulator_stops_the_stream(guest):
     assert quick, "no quick stop on the bus"
     syncs_between = [t for t, i, _ in frames if i == p.SYNC_ID and last_drive < t < quick[0]]
     print(f"simulator killed: stream stopped {len(syncs_between)} SYNCs after its last frame")
-    assert len(syncs_between) <= DETECT_CYCLES, len(syncs_between)
+    assert len(syncs_between) <= detect_cycles(rate_of(guest)), len(syncs_between)

@@ -12,6 +12,11 @@ up() {  # wait (emulation is slow) until the simulator says it listens
         if [ $i -gt 360 ]; then echo "simulator did not start" >> "$1"; return 1; fi
     done
 }
+# the cycle follows the guest's measured speed: BASE_RATE at the usual slowdown
+# (SLOWDOWN), proportionally slower when the guest runs slower now (a busy host)
+GUEST_CAL=$($PY "$CALIBRATE")
+RATE=$($PY -c "print(max($MIN_RATE, min($BASE_RATE, int($BASE_RATE * $SLOWDOWN * $HOST_CAL / $GUEST_CAL))))")
+echo "$GUEST_CAL $RATE" > calibration
 bus="-i socketcan -c vcan0 --rate $RATE"
 
 candump -L vcan0 > bus1.log & dump=$!
