@@ -234,8 +234,7 @@ def leg_distances(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
     j_idx = np.array([j for _, j in LEG_PAIRS])
 
     def block(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        _, rp, _ = _frames(machine, q)
-        top = rp + q[:, None, :3]
+        top = plate_joints(machine, q)
         B = machine.base_joints
         return _segment_distance(B[i_idx], top[:, i_idx], B[j_idx], top[:, j_idx])
 

@@ -586,17 +586,18 @@ def _run_collecting_worst(job: Job, carried: _Carried) -> Samples:
     keep_margin = np.empty(0)
     keep_trip = np.empty((0, 3, 6))
     keep_line = np.empty(0, dtype=np.int64)
-    tail_pos, tail_line, tail_pose = np.empty((0, 6)), np.empty(0, np.int64), np.empty((0, 6))
+    tail_pos, tail_line = np.empty((0, 6)), np.empty(0, np.int64)
+    tail_pose, tail_len = np.empty((0, 6)), np.empty((0, 6))
     for frame in job.frames():
         pos = np.vstack([tail_pos, frame.pos])
         line = np.concatenate([tail_line, frame.line])
         pose = np.vstack([tail_pose, frame.pose])
-        tail_pos, tail_line, tail_pose = pos[-2:], line[-2:], pose[-2:]
+        every = np.vstack([tail_len, frame.lengths])  # the post's own leg lengths
+        tail_pos, tail_line, tail_pose, tail_len = pos[-2:], line[-2:], pose[-2:], every[-2:]
         if len(pos) < 3:
             continue
-        mid = pose[1:-1]
-        lengths = kin.inverse(m, mid)
-        base, plate = kin.joint_angles(m, mid)
+        lengths = every[1:-1]
+        base, plate = kin.joint_angles(m, pose[1:-1])
         margin = np.minimum.reduce([
             ((lengths - m.min_length) / m.stroke).min(axis=1),
             ((m.max_length - lengths) / m.stroke).min(axis=1),

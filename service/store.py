@@ -232,7 +232,7 @@ class Store:
                 select(JobRow).where(JobRow.status == "running", JobRow.worker == worker)
             )
             for row in rows:
-                row.status, row.worker, row.progress = "queued", None, 0.0
+                _back_to_queue(row)
                 moved.append(row.id)
         return moved
 
@@ -285,7 +285,12 @@ def _requeue(row: JobRow, max_attempts: int) -> None:
             "detail": f"the worker running it stopped answering ({row.attempts} attempts)",
         }
     else:
-        row.status, row.worker, row.progress = "queued", None, 0.0
+        _back_to_queue(row)
+
+
+def _back_to_queue(row: JobRow) -> None:
+    """A running job queued again, held by no worker (its attempt count stays: the fence)."""
+    row.status, row.worker, row.progress = "queued", None, 0.0
 
 
 def _pid_alive(pid: int) -> bool:
