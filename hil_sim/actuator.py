@@ -145,16 +145,21 @@ def step_response(
         act.state = act.phi @ act.state + act.gamma * u
         xs[k + 1] = act.state[0]
     t = np.arange(n + 1) * step_s
-    rise = _crossing(t, xs, 0.9) - _crossing(t, xs, 0.1)
-    outside = np.flatnonzero(np.abs(xs - 1.0) > 0.02)
+    return StepResponse(*figures(t, xs), t, xs)
+
+
+def figures(t: NDArray, x: NDArray) -> tuple[float, float, float]:
+    """10-90 % rise time, 2 % settling time and overshoot (%) of a unit step response."""
+    rise = _crossing(t, x, 0.9) - _crossing(t, x, 0.1)
+    outside = np.flatnonzero(np.abs(x - 1.0) > 0.02)
     if not len(outside):
         settling = 0.0
     elif outside[-1] + 1 < len(t):
         settling = float(t[outside[-1] + 1])
     else:
         settling = float("inf")  # not settled within the simulated time
-    overshoot = max(0.0, (xs.max() - 1.0) * 100.0)
-    return StepResponse(float(rise), float(settling), float(overshoot), t, xs)
+    overshoot = max(0.0, (x.max() - 1.0) * 100.0)
+    return float(rise), float(settling), float(overshoot)
 
 
 def _crossing(t: NDArray, x: NDArray, level: float) -> float:

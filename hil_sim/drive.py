@@ -25,17 +25,19 @@ from postproc.canbus import protocol as p
 from postproc.machine import Machine
 
 from .actuator import Actuator, Loop, Motor
+from .servo import ServoLoop, ServoPhysics
 
 log = logging.getLogger("hexapod.sim")
 
 
 class CyclePhysics:
-    """All drives' states advanced one bus cycle at a time by exact linear maps.
+    """All drives' states under the paper's loop, advanced one bus cycle at a time.
 
     Within a cycle the setpoint is held (the drive latched it at SYNC) and the
     position loop closes every internal step h; the whole cycle is then one
-    matrix: s' = Ψ·s + ω_r·r + ω_f·ṙ (ṙ: the setpoint's rate, for feed-forward).
-    Speeds are then held to the actuator's limit and positions to the stroke.
+    matrix: s' = Ψ·s + ω_r·r + ω_f·ṙ (ṙ: the setpoint's rate over the last cycle,
+    for feed-forward). Speeds are then held to the actuator's limit and positions
+    to the stroke. A quick-stopped drive holds where it stands.
     """
 
     def __init__(
@@ -48,25 +50,38 @@ class CyclePhysics:
         stroke_mm: float,
         max_speed: float,
     ) -> None:
-        act = Actuator(motor, loop, step_s)
-        m = max(1, round(cycle_s / step_s))
-        k_ff = 1.0 / motor.gain if loop.feed_forward else 0.0
-        dim = len(act.state)
-        c = np.zeros(dim)
+        self.motor, self.loop, self.step_s = motor, loop, step_s
+        self.state = np.zeros((n, len(motor.matrices()[1])))
+        self.last = np.zeros(n)  # the previous cycle's target, for the feed-forward rate
+        self.stroke = stroke_mm
+        self.max_speed = max_speed
+        self.set_period(cycle_s)
+
+    def set_period(self, cycle_s: float) -> None:
+        """The cycle the maps span (the interpolation period, 0x60C2)."""
+        act = Actuator(self.motor, self.loop, self.step_s)
+        m = max(1, round(cycle_s / self.step_s))
+        k_ff = 1.0 / self.motor.gain if self.loop.feed_forward else 0.0
+        c = np.zeros(len(act.state))
         c[0] = 1.0
-        closed = act.phi - loop.kp * np.outer(act.gamma, c)  # one internal step under the loop
+        closed = act.phi - self.loop.kp * np.outer(act.gamma, c)  # one internal step
         self.psi = np.linalg.matrix_power(closed, m)
         self.psi_free = np.linalg.matrix_power(act.phi, m)  # unpowered: u = 0
         acc = sum(np.linalg.matrix_power(closed, j) for j in range(m))
-        self.w_r = acc @ act.gamma * loop.kp
+        self.w_r = acc @ act.gamma * self.loop.kp
         self.w_f = acc @ act.gamma * k_ff
-        self.state = np.zeros((n, dim))
-        self.stroke = stroke_mm
-        self.max_speed = max_speed
+        self.cycle_s = cycle_s
 
-    def step(self, target: NDArray, rate: NDArray, powered: NDArray) -> None:
+    def reset(self, k: int, position: float) -> None:
+        """Drive k enabled where it stands: its target starts there, at rest."""
+        self.last[k] = position
+
+    def step(self, target: NDArray, powered: NDArray, stopping: NDArray) -> None:
         """One cycle: powered drives follow ``target`` (mm); the others coast (u = 0)."""
         s = self.state
+        target = np.where(stopping, s[:, 0], target)
+        rate = np.where(stopping, 0.0, (target - self.last) / self.cycle_s)
+        self.last = np.where(powered, target, s[:, 0])
         moved = s @ self.psi.T + np.outer(target, self.w_r) + np.outer(rate, self.w_f)
         coast = s @ self.psi_free.T
         s[:] = np.where(powered[:, None], moved, coast)
@@ -84,7 +99,6 @@ class DriveState:
     controlword: int = 0
     target: int = 0  # counts, latched at SYNC
     pending: int | None = None  # counts, received since the last SYNC
-    rate: float = 0.0  # mm/s, the target's rate over the last cycle (feed-forward)
     following_error: bool = False
     emcy: list[int] = field(default_factory=list)
 
@@ -108,17 +122,26 @@ class DriveBank:
         self.ids = tuple(node_ids)
         self.cycle_s = cycle_s or machine.cycle_s
         stroke = machine.stroke
-        self.physics = CyclePhysics(
-            len(self.ids),
-            self.cycle_s,
-            motor or Motor(),
-            loop or Loop(),
-            step_s,
-            stroke,
-            machine.spec.legs.max_speed_mm_s,
-        )
+        loop = loop or Loop()
+        self.loop = loop
+        if isinstance(loop, ServoLoop):
+            self.physics = ServoPhysics(
+                len(self.ids), self.cycle_s, loop, stroke, machine.spec.legs.max_accel_mm_s2
+            )
+        else:
+            self.physics = CyclePhysics(
+                len(self.ids),
+                self.cycle_s,
+                motor or Motor(),
+                loop,
+                step_s,
+                stroke,
+                machine.spec.legs.max_speed_mm_s,
+            )
         if start_mm is not None:
             self.physics.state[:, 0] = start_mm
+        for k in range(len(self.ids)):
+            self.physics.reset(k, float(self.physics.state[k, 0]))
         self.drives = {nid: DriveState() for nid in self.ids}
         self.lock = threading.Lock()
         self.nodes: dict[int, canopen.LocalNode] = {}
@@ -134,6 +157,8 @@ class DriveBank:
                 lambda index, subindex, od, data, nid=nid: self._write(nid, index, data)
             )
             node.sdo[0x607D][2].raw = p.mm_to_counts(stroke)
+            node.sdo[0x60C2][1].raw, node.sdo[0x60C2][2].raw = p.interpolation_period(self.cycle_s)
+            node.sdo[0x6085].raw = p.mm_to_counts(machine.spec.legs.max_accel_mm_s2)
             network.subscribe(p.RPDO1_BASE + nid, self._on_rpdo)
             self.nodes[nid] = node
             self.drives[nid].target = p.mm_to_counts(float(self.physics.state[k, 0]))
@@ -202,8 +227,18 @@ class DriveBank:
         elif cw & 0x0F == 0x0F and d.state in (S.SWITCHED_ON, S.QUICK_STOP_ACTIVE):  # enable
             k = self.ids.index(nid)
             d.target = p.mm_to_counts(float(self.physics.state[k, 0]))  # no jump on enable
+            self.physics.reset(k, p.counts_to_mm(d.target))
+            self._configure(self.nodes[nid])
             d.pending = None
             d.state = S.OPERATION_ENABLED
+
+    def _configure(self, node: canopen.LocalNode) -> None:
+        """At enable: the interpolation period (0x60C2) and quick-stop deceleration (0x6085)."""
+        period = p.period_of(node.sdo[0x60C2][1].raw, node.sdo[0x60C2][2].raw)
+        if period > 0 and abs(period - self.physics.cycle_s) > 1e-12:
+            self.physics.set_period(period)
+        if isinstance(self.physics, ServoPhysics):  # the paper's loop holds where it stands
+            self.physics.quick_stop = p.counts_to_mm(node.sdo[0x6085].raw)
 
     def _fault(self, nid: int, code: int) -> None:
         d = self.drives[nid]
@@ -235,20 +270,14 @@ class DriveBank:
         S = p.State
         n = len(self.ids)
         target = np.empty(n)
-        rate = np.zeros(n)
         powered = np.zeros(n, dtype=bool)
+        stopping = np.zeros(n, dtype=bool)
         for k, nid in enumerate(self.ids):
             d = self.drives[nid]
-            if d.state == S.OPERATION_ENABLED:
-                powered[k] = True
-                target[k] = p.counts_to_mm(d.target)
-                rate[k] = d.rate
-            elif d.state == S.QUICK_STOP_ACTIVE:
-                powered[k] = True  # hold where it is
-                target[k] = float(self.physics.state[k, 0])
-            else:
-                target[k] = float(self.physics.state[k, 0])
-        self.physics.step(target, rate, powered)
+            powered[k] = d.state in (S.OPERATION_ENABLED, S.QUICK_STOP_ACTIVE)
+            stopping[k] = d.state == S.QUICK_STOP_ACTIVE  # brought to rest, then held
+            target[k] = p.counts_to_mm(d.target) if powered[k] else self.physics.state[k, 0]
+        self.physics.step(target, powered, stopping)
         self.syncs += 1
         limits = (0, p.mm_to_counts(self.machine.stroke))
         for k, nid in enumerate(self.ids):
@@ -270,6 +299,38 @@ class DriveBank:
                 if not (max(lo, limits[0]) <= d.pending <= min(hi, limits[1])):
                     self._fault(nid, p.EMCY_REFERENCE_LIMIT)
                 else:
-                    d.rate = (d.pending - d.target) / 1000.0 / self.cycle_s
                     d.target = d.pending
             d.pending = None
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """The simulated drives: their node ids and the loop each runs."""
+
+    node_ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
+    loop: Loop | ServoLoop = field(default_factory=Loop)
+
+
+def start_drives(
+    bus, machine: Machine, config: DriveConfig, cycle_s: float
+) -> tuple[DriveBank, canopen.Network]:
+    """A DriveBank on ``bus`` at the machine's home pose, booted."""
+    import can
+
+    from postproc import kinematics as kin
+
+    net = canopen.Network(bus)
+    net.notifier = can.Notifier(bus, net.listeners, 0.1)
+    home = kin.inverse(machine, machine.home)[0] - machine.retracted
+    bank = DriveBank(
+        net, machine, config.node_ids, cycle_s=cycle_s, loop=config.loop, start_mm=home
+    )
+    bank.boot()
+    return bank, net
+
+
+def stop_drives(bank: DriveBank, net: canopen.Network) -> None:
+    """Silence the drives (no more heartbeats) and stop their listener."""
+    for node in bank.nodes.values():
+        node.nmt.stop_heartbeat()
+    net.notifier.stop()

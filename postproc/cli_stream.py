@@ -8,11 +8,13 @@ import sys
 from pathlib import Path
 
 from . import machine as machine_mod
-from .canbus import bus as canbus
+from .canbus import protocol as p
+from .canbus.bus import open_bus
 from .canbus.master import Master, MasterConfig, StreamError
+from .cli_bus import add_bus_arguments, bus_config_of
 from .cli_fixture import add_fixture_argument, fixture_of
-from .errors import InputError, Refused
-from .pipeline import Job, Options
+from .errors import InputError
+from .pipeline import Options, checked_job
 from .tracking import Tracker, stream_tracked
 
 
@@ -48,7 +50,7 @@ def add_master_arguments(p: argparse.ArgumentParser) -> None:
         help="SYNC from the streaming loop, or from python-can's send_periodic "
         "(the kernel's BCM on SocketCAN) (default: %(default)s)",
     )
-    canbus.add_arguments(p)
+    add_bus_arguments(p)
 
 
 def register_stream(sub: argparse._SubParsersAction) -> None:
@@ -80,7 +82,8 @@ def node_ids(text: str) -> tuple[int, ...]:
     return ids
 
 
-def master_config(args: argparse.Namespace, lockstep: bool = False) -> MasterConfig:
+def master_config_of(args: argparse.Namespace, lockstep: bool = False) -> MasterConfig:
+    """The master's options (shared with ``hexapod hil``)."""
     if args.following_window <= 0:
         raise InputError("--following-window must be positive", "--following-window")
     if not 1 <= args.heartbeat <= 60000:
@@ -94,41 +97,25 @@ def master_config(args: argparse.Namespace, lockstep: bool = False) -> MasterCon
     )
 
 
-def checked_job(args: argparse.Namespace, program: str) -> tuple[Job, machine_mod.Machine]:
-    """The job, after a full checking pass found no violation (else :class:`Refused`).
-
-    The pass runs the whole pipeline once before anything moves, since a stream cannot
-    be taken back; the job returned runs it again, so memory stays bounded.
-    """
+def job_of(args: argparse.Namespace) -> tuple[machine_mod.Machine, Options]:
+    """The machine and job options of ``--machine``, ``--rate`` and ``--fixture``."""
     m = machine_mod.load(args.machine)
     if args.rate is not None and not (0 < args.rate <= 10_000):
         raise InputError("--rate must be 0..10000 Hz", "--rate")
-    opts = Options(rate_hz=args.rate, fixture=fixture_of(args))
-    check = Job(program, m, opts)
-    for _ in check.frames():
-        pass
-    report = check.report()
-    if not report["fits"]:
-        v = report["violations"]
-        lines = "; ".join(
-            f"line {s['line']}: leg {s['leg']} {s['quantity']} {s['worst']:.4g} "
-            f"(limit {s['limit']:g})"
-            for s in v[:5]
-        )
-        raise Refused(f"{program}: refused: {len(v)} limit violations ({lines})")
-    return Job(program, m, opts), m
+    return m, Options(rate_hz=args.rate, fixture=fixture_of(args))
 
 
 def _stream(args: argparse.Namespace) -> int:
-    job, m = checked_job(args, args.program)
-    cfg = canbus.config(args)
-    if args.sync == "periodic" and cfg["interface"] == "virtual":
-        cfg["receive_own_messages"] = True  # to hear the periodic SYNC it sends itself
-    bus = canbus.open_bus(cfg)
-    tracker = Tracker(m) if args.report else None
+    m, opts = job_of(args)
+    job = checked_job(args.program, m, opts)
+    cfg = bus_config_of(args)
+    if args.sync == "periodic" and cfg.interface == "virtual":
+        cfg = cfg.with_options(receive_own_messages=True)  # to hear its own periodic SYNC
+    bus = open_bus(cfg)
+    tracker = Tracker(m, resolution_mm=1.0 / p.COUNTS_PER_MM) if args.report else None
     error = stats = None
     try:
-        with Master(bus, m, master_config(args), cycle_s=job.dt) as master:
+        with Master(bus, m, master_config_of(args), cycle_s=job.dt) as master:
             master.bring_up()
             if tracker is not None:
                 stats = stream_tracked(master, job.frames(), tracker)

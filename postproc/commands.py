@@ -9,7 +9,7 @@ from typing import TextIO
 
 import numpy as np
 
-from . import csvtable
+from . import checks, csvtable
 from . import kinematics as kin
 from . import machine as machine_mod
 from .errors import InputError
@@ -61,7 +61,7 @@ def _machine_show(args: argparse.Namespace) -> int:
 
 def _machine_check(args: argparse.Namespace) -> int:
     m = machine_mod.load(args.name)
-    problems = machine_mod.home_report(m)
+    problems = checks.home_report(m)
     if problems:
         for field, msg in problems:
             print(InputError(msg, args.name, field=field), file=sys.stderr)

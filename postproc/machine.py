@@ -10,7 +10,6 @@ nowhere); presets ship inside the package under ``postproc/presets``.
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -350,55 +349,3 @@ def load(name_or_path: str | Path) -> Machine:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read machine file: {exc}", name) from None
     return from_toml(text, name)
-
-
-def home_report(machine: Machine) -> list[tuple[str, str]]:
-    """Problems (field, message) with the machine at its own home pose; empty when usable."""
-    from . import kinematics as kin
-
-    home = machine.home[None, :]
-    problems: list[tuple[str, str]] = []
-    for i in range(6):
-        for j in range(i + 1, 6):
-            same_base = np.allclose(machine.base_joints[i], machine.base_joints[j], atol=1e-9)
-            same_plate = np.allclose(machine.plate_joints[i], machine.plate_joints[j], atol=1e-9)
-            if same_base and same_plate:
-                problems.append(
-                    (
-                        "plate.joints",
-                        f"legs {i + 1} and {j + 1} join the same two points (singular)",
-                    )
-                )
-    lengths = kin.inverse(machine, home)[0]
-    for i, length in enumerate(lengths):
-        if not machine.min_length <= length <= machine.max_length:
-            problems.append(
-                (
-                    "home.pose",
-                    f"leg {i + 1} is {length:.3f} mm at home, outside the stroke "
-                    f"{machine.min_length:g}..{machine.max_length:g} mm",
-                )
-            )
-    base_a, plate_a = kin.joint_angles(machine, home)
-    for label, angles, limit in (
-        ("base", base_a[0], machine.spec.base.max_joint_angle_deg),
-        ("plate", plate_a[0], machine.spec.plate.max_joint_angle_deg),
-    ):
-        for i, a in enumerate(angles):
-            if a > limit:
-                problems.append(
-                    (
-                        "home.pose",
-                        f"{label} joint {i + 1} is at {a:.2f} deg at home, over {limit:g}",
-                    )
-                )
-    cond = float(kin.condition(machine, home)[0])
-    if not math.isfinite(cond) or cond > machine.spec.control.max_condition:
-        problems.append(
-            (
-                "control.max_condition",
-                f"condition number {cond:.4g} at home exceeds "
-                f"{machine.spec.control.max_condition:g} (near-singular layout)",
-            )
-        )
-    return problems

@@ -25,6 +25,7 @@ from . import kinematics as kin
 from . import posemap
 from .canon import Move
 from .checks import Checker, Span, Stats
+from .errors import Refused
 from .fixture import Fixture
 from .gcode import GCodeWarning, parse_file, parse_text
 from .machine import Machine
@@ -301,6 +302,29 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
     finally:
         outbox.close()
         shm.close()
+
+
+def checked_job(
+    program: str | PathLike[str], machine: Machine, options: Options | None = None
+) -> Job:
+    """The job, after a full checking pass found no violation (else :class:`Refused`).
+
+    The pass runs the whole pipeline once before anything moves, since a stream cannot
+    be taken back; the job returned runs it again, so memory stays bounded.
+    """
+    check = Job(program, machine, options)
+    for _ in check.frames():
+        pass
+    report = check.report()
+    if not report["fits"]:
+        v = report["violations"]
+        lines = "; ".join(
+            f"line {s['line']}: leg {s['leg']} {s['quantity']} {s['worst']:.4g} "
+            f"(limit {s['limit']:g})"
+            for s in v[:5]
+        )
+        raise Refused(f"{program}: refused: {len(v)} limit violations ({lines})")
+    return Job(program, machine, options)
 
 
 class _ProcessChecks(_Checks):

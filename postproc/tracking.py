@@ -2,15 +2,20 @@
 
 Forward kinematics turns the lengths the drives report back into poses; the
 error is the plate origin's distance (µm) and the angle of R_cmdᵀ·R_act (deg),
-kept overall and per G-code line, with a thinned trace for plots.
+kept overall and per G-code line, with a thinned trace for plots. Each sample's
+pose is compared with the lengths reported when that sample was due: a setpoint
+sent for cycle k is due ``answer_delay`` cycles later (one, in CiA 402 CSP), so
+the whole trajectory's fixed transport delay is not counted as error.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterable
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import kinematics as kin
 from .rotation import matrix_from_rpy
@@ -21,8 +26,13 @@ PLOT_POINTS = 20_000
 class Tracker:
     """Running tracking-error statistics, per line, and a thinned trace for the plot."""
 
-    def __init__(self, machine) -> None:
+    def __init__(self, machine, resolution_mm: float | None = None) -> None:
         self.m = machine
+        self.resolution = resolution_mm
+        """With it, also the error that commanded lengths rounded to this step give
+        alone: the floor that the position resolution puts under any measurement."""
+        self.floor_sum2 = 0.0
+        self.floor_max = 0.0
         self.n = 0
         self.sum_pos2 = 0.0
         self.max_pos = 0.0
@@ -39,13 +49,18 @@ class Tracker:
         line: np.ndarray,
         pose_cmd: np.ndarray,
         lengths_act: np.ndarray,
+        lengths_cmd: np.ndarray | None = None,
     ) -> None:
-        """Fold in one block: times, source lines, commanded poses, actual lengths (n, 6)."""
-        fk = kin.forward(self.m, lengths_act, guess=pose_cmd)
-        ok = fk.converged
-        self.unconverged += int((~ok).sum())
-        act = np.where(ok[:, None], fk.poses, pose_cmd)
+        """Fold in one block: times, source lines, commanded poses, actual lengths (n, 6),
+        and the commanded lengths (for the resolution floor)."""
+        act = self._poses(lengths_act, pose_cmd)
         pos = np.linalg.norm(act[:, :3] - pose_cmd[:, :3], axis=1) * 1000.0
+        if self.resolution and lengths_cmd is not None:
+            step = self.resolution
+            rounded = self.m.retracted + np.rint((lengths_cmd - self.m.retracted) / step) * step
+            floor = np.linalg.norm(self._poses(rounded, pose_cmd)[:, :3] - pose_cmd[:, :3], axis=1)
+            self.floor_sum2 += float(floor @ floor) * 1e6
+            self.floor_max = max(self.floor_max, float(floor.max()) * 1000.0)
         Rc, Ra = matrix_from_rpy(pose_cmd[:, 3:]), matrix_from_rpy(act[:, 3:])
         cos = (np.einsum("nji,nji->n", Rc, Ra) - 1.0) / 2.0
         ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
@@ -79,6 +94,12 @@ class Tracker:
             self.trace = [merged]
             self.every *= 2
 
+    def _poses(self, lengths: np.ndarray, guess: np.ndarray) -> np.ndarray:
+        """Forward kinematics; the guess stands in (and is counted) where it fails."""
+        fk = kin.forward(self.m, lengths, guess=guess)
+        self.unconverged += int((~fk.converged).sum())
+        return np.where(fk.converged[:, None], fk.poses, guess)
+
     def report(self) -> dict:
         """The figures so far: max and RMS errors overall, and per line (worst first)."""
         per_line = sorted(
@@ -94,27 +115,51 @@ class Tracker:
             key=lambda d: -d["max_position_error_um"],
         )
         n = max(self.n, 1)
+        floor = {}
+        if self.resolution:
+            floor = {
+                "resolution_mm": self.resolution,
+                "resolution_floor_rms_um": (self.floor_sum2 / n) ** 0.5,
+                "resolution_floor_max_um": self.floor_max,
+            }
         return {
             "max_position_error_um": self.max_pos,
             "rms_position_error_um": (self.sum_pos2 / n) ** 0.5,
             "max_orientation_error_deg": self.max_ang,
             "rms_orientation_error_deg": (self.sum_ang2 / n) ** 0.5,
             "fk_unconverged": self.unconverged,
+            **floor,
             "per_line": per_line,
         }
 
 
-def stream_tracked(master, frames: Iterable, tracker: Tracker):
-    """Stream pipeline frames through ``master`` while ``tracker`` compares every cycle's
-    reported lengths with the frame's commanded pose; returns the cycle statistics."""
+class RecordingStream(Protocol):
+    """A setpoint streamer that records the lengths its drives answer, cycle by cycle."""
+
+    answer_delay: int
+    """Cycles from a setpoint's cycle to the answer that shows it reached."""
+
+    def stream(self, blocks: Iterable[NDArray[np.float64]], record: bool = False) -> Any:
+        """Stream blocks of leg lengths (n, 6); returns the cycle statistics."""
+
+    def take_actual(self) -> NDArray[np.float64]:
+        """The lengths answered since the last call, one row per cycle."""
+
+
+def stream_tracked(stream: RecordingStream, frames: Iterable, tracker: Tracker) -> Any:
+    """Stream pipeline frames while ``tracker`` compares each sample's commanded pose with
+    the lengths answered when it was due; returns the cycle statistics."""
     commanded: deque = deque()
+    early = [stream.answer_delay]  # answers before the first setpoint was due
 
     def drain() -> None:
-        actual = master.take_actual()
+        actual = stream.take_actual()
+        skip = min(early[0], len(actual))
+        actual, early[0] = actual[skip:], early[0] - skip
         while len(actual) and commanded:
             f = commanded[0]
             k = min(len(actual), len(f.t))
-            tracker.add(f.t[:k], f.line[:k], f.pose[:k], actual[:k])
+            tracker.add(f.t[:k], f.line[:k], f.pose[:k], actual[:k], f.lengths[:k])
             actual = actual[k:]
             if k == len(f.t):
                 commanded.popleft()
@@ -127,6 +172,6 @@ def stream_tracked(master, frames: Iterable, tracker: Tracker):
             yield frame.lengths
             drain()
 
-    stats = master.stream(feed(), record=True)
+    stats = stream.stream(feed(), record=True)
     drain()
     return stats

@@ -273,15 +273,16 @@ def test_the_service_places_before_posting_and_takes_a_fixture(tmp_path):
 
 def test_stream_and_hil_take_the_fixture(paper, tmp_path):
     from postproc.cli import build_parser
-    from postproc.cli_stream import checked_job
+    from postproc.cli_stream import job_of
     from postproc.errors import Refused
+    from postproc.pipeline import checked_job
 
     prog = tmp_path / "tilt.ngc"
     prog.write_text(TILT)
     for command in ("stream", "hil"):
         args = build_parser().parse_args([command, str(prog), "--fixture=-70,-31,0"])
-        job, _ = checked_job(args, str(prog))  # refused where it stands, fits placed
+        job = checked_job(str(prog), *job_of(args))  # refused where it stands, fits placed
         assert job.options.fixture == Fixture(-70, -31, 0)
         args = build_parser().parse_args([command, str(prog)])
         with pytest.raises(Refused):
-            checked_job(args, str(prog))
+            checked_job(str(prog), *job_of(args))

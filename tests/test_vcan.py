@@ -29,25 +29,36 @@ from postproc.canbus.master import Setpoints
 HERE = Path(__file__).parent / "vcan"
 BASE_RATE = 50
 """The cycle (Hz) when the guest runs at its usual speed, about SLOWDOWN times slower
-than the host; a slower guest (a busy host) gets a proportionally slower cycle, down to
-MIN_RATE, so the timing margins follow the guest's measured speed."""
+than the host; a slower guest (a busy host) gets a proportionally slower cycle, and one
+whose timers fire late a cycle at least 2.5 times its worst lateness, down to MIN_RATE
+(tests/vcan/calibrate.py), so the timing margins follow the guest's measured speed."""
 SLOWDOWN = 12
 MIN_RATE = 10
-HEARTBEAT_TIMEOUT_S = 0.150
-"""The master's: three of the drives' 50 ms heartbeat periods."""
 SLACK_CYCLES = 4.5
 """Emulation slack on top of the heartbeat timeout when detecting a killed simulator."""
 
 
-def detect_cycles(rate: int) -> int:
-    """Stated bound: a killed simulator is detected within this many cycles of its last
-    frame (the heartbeat timeout in cycles plus the slack: 12 at 50 Hz)."""
-    return math.ceil(HEARTBEAT_TIMEOUT_S * rate + SLACK_CYCLES)
+def calibration(guest: Path) -> dict[str, float]:
+    """What the guest measured and chose: work and lateness (s), rate (Hz), heartbeat (ms)."""
+    work, late, rate, heartbeat = (guest / "calibration").read_text().split()
+    return {
+        "work": float(work),
+        "late": float(late),
+        "rate": int(rate),
+        "heartbeat": int(heartbeat),
+    }
 
 
 def rate_of(guest: Path) -> int:
     """The cycle the guest chose from its calibration."""
-    return int((guest / "calibration").read_text().split()[1])
+    return calibration(guest)["rate"]
+
+
+def detect_cycles(rate: int, heartbeat_ms: int) -> int:
+    """Stated bound: a killed simulator is detected within this many cycles of its last
+    frame (the master's timeout of three heartbeat periods, in cycles, plus the slack:
+    12 at 50 Hz and a 50 ms heartbeat)."""
+    return math.ceil(3 * heartbeat_ms / 1000 * rate + SLACK_CYCLES)
 
 
 pytestmark = pytest.mark.skipif(
@@ -65,6 +76,15 @@ def guest(tmp_path_factory):
     cal = subprocess.run(
         [sys.executable, str(HERE / "calibrate.py")], capture_output=True, text=True, check=True
     ).stdout.strip()
+    # the compiled kernels, cached for a generic CPU so the emulated guest loads them
+    # instead of compiling them again (minutes under emulation)
+    generic = {**os.environ, "NUMBA_CPU_NAME": "generic", "NUMBA_CACHE_DIR": str(out / "numba")}
+    subprocess.run(
+        [sys.executable, "-m", "postproc.cli", "post", str(prog), "-o", str(out / "warm.npy")],
+        env=generic,
+        check=True,
+        capture_output=True,
+    )
     (out / "job.env").write_text(
         f"PY={sys.executable}\nPROG={prog}\nLONG={long}\nHOST_CAL={cal}\n"
         f"CALIBRATE={HERE / 'calibrate.py'}\nBASE_RATE={BASE_RATE}\nSLOWDOWN={SLOWDOWN}\n"
@@ -124,8 +144,7 @@ def test_job_runs_to_the_end_on_vcan0(guest):
     on_bus = sum(fed) / len(fed)
     master_share, jitter = report["on_time_share"], report["jitter_p99_ms"]
     print(
-        f"vcan0 at {rate_of(guest)} Hz (guest calibration "
-        f"{(guest / 'calibration').read_text().split()[0]} s): "
+        f"vcan0 at {rate_of(guest)} Hz (guest calibration {calibration(guest)}): "
         f"{report['cycles']} cycles, on time {100 * master_share:.1f} %"
         f" (master), {100 * on_bus:.1f} % (bus log), SYNC jitter p99 {jitter:.2f} ms"
     )
@@ -185,4 +204,5 @@ def test_killing_the_simulator_stops_the_stream(guest):
     assert quick, "no quick stop on the bus"
     syncs_between = [t for t, i, _ in frames if i == p.SYNC_ID and last_drive < t < quick[0]]
     print(f"simulator killed: stream stopped {len(syncs_between)} SYNCs after its last frame")
-    assert len(syncs_between) <= detect_cycles(rate_of(guest)), len(syncs_between)
+    cal = calibration(guest)
+    assert len(syncs_between) <= detect_cycles(cal["rate"], cal["heartbeat"]), len(syncs_between)

@@ -1,14 +1,16 @@
 """Opening buses the python-can way: interface, channel, bitrate and any other option.
 
-Settings come from the arguments, then the ``CAN_INTERFACE`` / ``CAN_CHANNEL`` /
-``CAN_BITRATE`` environment variables, then python-can's ``can.conf``; the
-default is the in-process ``virtual`` interface. ``socketcan`` on ``vcan0`` or
-``can0`` is the Linux path; ``socketcand`` reaches a bus hub over TCP.
+A :class:`BusConfig` is resolved once, at the edge: explicit values first, then
+the ``CAN_INTERFACE`` / ``CAN_CHANNEL`` / ``CAN_BITRATE`` environment
+variables, then python-can's ``can.conf``; the default is the in-process
+``virtual`` interface. ``socketcan`` on ``vcan0`` or ``can0`` is the Linux path;
+``socketcand`` reaches a bus hub over TCP.
 """
 
 from __future__ import annotations
 
-import argparse
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import can
@@ -19,35 +21,34 @@ DEFAULT = {"interface": "virtual", "channel": "hexapod"}
 FORBIDDEN = {"udp_multicast"}
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The bus options every bus-using command takes."""
-    g = p.add_argument_group("CAN bus (python-can; also CAN_INTERFACE, CAN_CHANNEL, can.conf)")
-    g.add_argument("--interface", "-i", help="virtual (default), socketcan, socketcand, ...")
-    g.add_argument("--channel", "-c", help="e.g. vcan0, can0 (virtual: any name)")
-    g.add_argument("--bitrate", type=int, help="bit/s, for adapters that need it")
-    g.add_argument(
-        "--bus-option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="any other python-can option, e.g. host=127.0.0.1 port=29536",
-    )
+@dataclass(frozen=True)
+class BusConfig:
+    """One python-can bus: its interface, channel and every other option, resolved."""
+
+    interface: str
+    channel: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+    """Further keyword arguments of ``can.Bus`` (bitrate, host, port, ...)."""
+
+    def with_options(self, **options: Any) -> BusConfig:
+        """The same bus with more options (e.g. ``receive_own_messages``)."""
+        return replace(self, options={**self.options, **options})
+
+    def with_channel(self, channel: str) -> BusConfig:
+        return replace(self, channel=channel)
 
 
-def config(args: argparse.Namespace | None = None, **given: Any) -> dict[str, Any]:
+def resolve(
+    interface: str | None = None,
+    channel: str | None = None,
+    bitrate: int | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> BusConfig:
     """The bus configuration: explicit values, then environment and can.conf, then defaults."""
-    explicit: dict[str, Any] = {}
-    if args is not None:
-        for key in ("interface", "channel", "bitrate"):
-            value = getattr(args, key, None)
-            if value is not None:
-                explicit[key] = value
-        for item in getattr(args, "bus_option", []) or []:
-            if "=" not in item:
-                raise InputError(f"--bus-option {item!r}: expected KEY=VALUE", "--bus-option")
-            key, value = item.split("=", 1)
-            explicit[key.strip()] = int(value) if value.strip().isdigit() else value.strip()
-    explicit.update({k: v for k, v in given.items() if v is not None})
+    explicit: dict[str, Any] = dict(options or {})
+    for key, value in (("interface", interface), ("channel", channel), ("bitrate", bitrate)):
+        if value is not None:
+            explicit[key] = value
     if "interface" not in explicit and not any(
         "interface" in found for found in (can.util.load_environment_config(), _file_config())
     ):
@@ -56,11 +57,13 @@ def config(args: argparse.Namespace | None = None, **given: Any) -> dict[str, An
         cfg = dict(can.util.load_config(config=explicit))
     except can.CanInterfaceNotImplementedError as exc:
         raise InputError(str(exc), "--interface") from None
-    if cfg.get("channel") in (None, ""):
-        cfg["channel"] = DEFAULT["channel"] if cfg["interface"] == "virtual" else "vcan0"
     if cfg["interface"] in FORBIDDEN:
         raise InputError(f"interface {cfg['interface']!r} is not supported here", "--interface")
-    return cfg
+    iface = cfg.pop("interface")
+    chan = cfg.pop("channel", None)
+    if chan in (None, ""):
+        chan = DEFAULT["channel"] if iface == "virtual" else "vcan0"
+    return BusConfig(interface=iface, channel=str(chan), options=cfg)
 
 
 def _file_config() -> dict[str, Any]:
@@ -70,10 +73,10 @@ def _file_config() -> dict[str, Any]:
         return {}
 
 
-def open_bus(cfg: dict[str, Any]) -> can.BusABC:
+def open_bus(cfg: BusConfig) -> can.BusABC:
     """A python-can bus; InputError naming the interface when it cannot be opened."""
     try:
-        return can.Bus(**cfg)
+        return can.Bus(interface=cfg.interface, channel=cfg.channel, **cfg.options)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
-        where = f"{cfg.get('interface')}:{cfg.get('channel')}"
+        where = f"{cfg.interface}:{cfg.channel}"
         raise InputError(f"cannot open CAN bus {where}: {exc}", "--interface") from None

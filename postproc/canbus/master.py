@@ -63,6 +63,10 @@ class MasterConfig:
     periodic_sync: bool = False
     """SYNC from python-can's send_periodic (the kernel's BCM on SocketCAN); the master
     follows each SYNC it sees instead of keeping time itself."""
+    spin_s: float = 0.0002
+    """The master's own SYNC: it sleeps until this long before a SYNC is due and spins
+    the rest, since the OS wakes a sleeper up to ~0.1 ms late (at 1 kHz: up to 20 % of
+    a core for the 97.8 → 99.3 % on-time share measured in benchmarks/can.py)."""
     late_fraction: float = 0.2
     """A cycle is late when its SYNC leaves this fraction of a period after its time
     (master's own SYNC), or when its setpoints leave with less than this fraction of a
@@ -124,6 +128,10 @@ class Setpoints:
 
 class Master:
     """One bus, six drives. Use as a context manager; :meth:`stream` runs a job."""
+
+    answer_delay = 1
+    """A target sent before SYNC k is latched there and due one interpolation period
+    (0x60C2, one cycle) later, so the answer at SYNC k+1 shows whether it was reached."""
 
     def __init__(
         self,
@@ -227,6 +235,9 @@ class Master:
                 sdo[0x1017].raw = self.cfg.heartbeat_ms
                 sdo[0x6060].raw = p.MODE_CSP
                 sdo[0x6065].raw = p.mm_to_counts(self.cfg.following_window_mm)
+                period = p.interpolation_period(self.cycle_s)  # a target's due time
+                sdo[0x60C2][1].raw, sdo[0x60C2][2].raw = period
+                sdo[0x6085].raw = p.mm_to_counts(self.machine.spec.legs.max_accel_mm_s2)
                 sdo[0x607D][1].raw = limits[0]
                 sdo[0x607D][2].raw = limits[1]
                 if p.State.of(sdo[0x6041].raw) in (p.State.FAULT, p.State.FAULT_REACTION_ACTIVE):
@@ -333,8 +344,10 @@ class Master:
         due = t0 + k * self.cycle_s
         if not self.cfg.lockstep:
             wait = due - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
+            if wait > self.cfg.spin_s:
+                time.sleep(wait - self.cfg.spin_s)
+            while time.perf_counter() < due:
+                pass
         offset = time.perf_counter() - due
         with self.cond:
             self.cycle = k

@@ -83,6 +83,21 @@ def counts_to_mm(counts: int) -> float:
     return counts / COUNTS_PER_MM
 
 
+def interpolation_period(cycle_s: float) -> tuple[int, int]:
+    """0x60C2 (value, index) for a cycle: value·10^index s, the closest with value ≤ 255."""
+    best = (round(cycle_s), 0)
+    for index in range(0, -7, -1):
+        value = round(cycle_s * 10.0 ** (-index))
+        if 1 <= value <= 255:
+            best = (value, index)
+    return best
+
+
+def period_of(value: int, index: int) -> float:
+    """Seconds of a 0x60C2 (value, index) pair."""
+    return value * 10.0**index
+
+
 def pack_rpdo(controlword: int, target_counts: int) -> bytes:
     """RPDO1 payload: controlword, target position."""
     return _PDO.pack(controlword & 0xFFFF, target_counts)

@@ -1,10 +1,25 @@
-"""Seconds this Python takes for a fixed piece of pure-Python work (the kind the master
-and the simulator do per cycle: small objects, dict lookups, struct packing), best of 5.
+"""How fast this Python runs now, and how late its timers fire: the vcan test's margins.
 
-The vcan test runs it on the host and in the guest; the ratio is how much slower the
-guest runs now (about 12 on an idle machine, more when the host is busy)."""
+``calibrate.py`` (on the host) prints the best CPU time of 5 runs of a fixed piece
+of pure-Python work (the kind the master and the simulator do per cycle: small
+objects, dict lookups, struct packing): this machine's speed, however busy it is.
 
+``calibrate.py HOST BASE SLOWDOWN MIN`` (in the guest) measures the guest as it is
+being run now: the median of 15 runs of the same work (so a busy host, which gives
+the guest less of the CPU, counts) and the latest of 300 one-millisecond sleeps. It
+prints ``work latency rate heartbeat_ms``:
+
+- rate: BASE Hz when the guest runs its usual SLOWDOWN times slower than the host,
+  proportionally slower when it runs slower, and slow enough that a period is at
+  least 2.5 times the worst timer lateness; never below MIN;
+- heartbeat_ms: the drives' heartbeat period, at least 50 ms and at least the worst
+  lateness, so that three missed periods (the master's loss rule) mean a dead drive.
+"""
+
+import math
+import statistics
 import struct
+import sys
 import time
 
 
@@ -15,9 +30,26 @@ def work() -> None:
         struct.unpack("<HI", d[i & 255])
 
 
-best = float("inf")
-for _ in range(5):
-    t = time.perf_counter()
-    work()
-    best = min(best, time.perf_counter() - t)
-print(f"{best:.6f}")
+def timed(runs: int, clock=time.perf_counter) -> list[float]:
+    out = []
+    for _ in range(runs):
+        t = clock()
+        work()
+        out.append(clock() - t)
+    return out
+
+
+if len(sys.argv) == 1:  # CPU time: the machine's speed, whatever else runs beside it
+    print(f"{min(timed(5, time.process_time)):.6f}")
+else:
+    host, base, slowdown, low = float(sys.argv[1]), *map(int, sys.argv[2:5])
+    speed = statistics.median(timed(15))
+    late = 0.0
+    for _ in range(300):
+        t = time.perf_counter()
+        time.sleep(0.001)
+        late = max(late, time.perf_counter() - t - 0.001)
+    rate = min(base * slowdown * host / speed, 1.0 / (2.5 * late))
+    rate = max(low, min(base, int(rate)))
+    heartbeat = max(50, math.ceil(1000 * late))
+    print(f"{speed:.6f} {late:.6f} {rate} {heartbeat}")

@@ -5,6 +5,8 @@
 set -u
 . "$OUT/job.env"
 cd "$OUT"
+# the kernels the host compiled for a generic CPU (no compiling under emulation)
+mkdir -p /run/numba && cp -r numba/. /run/numba/
 up() {  # wait (emulation is slow) until the simulator says it listens
     i=0
     while ! grep -q "6 drives" "$1" 2>/dev/null; do
@@ -12,18 +14,17 @@ up() {  # wait (emulation is slow) until the simulator says it listens
         if [ $i -gt 360 ]; then echo "simulator did not start" >> "$1"; return 1; fi
     done
 }
-# the cycle follows the guest's measured speed: BASE_RATE at the usual slowdown
-# (SLOWDOWN), proportionally slower when the guest runs slower now (a busy host)
-GUEST_CAL=$($PY "$CALIBRATE")
-RATE=$($PY -c "print(max($MIN_RATE, min($BASE_RATE, int($BASE_RATE * $SLOWDOWN * $HOST_CAL / $GUEST_CAL))))")
-echo "$GUEST_CAL $RATE" > calibration
+# the cycle and the heartbeat follow the guest's measured speed and timer lateness
+# (tests/vcan/calibrate.py): BASE_RATE at its usual speed, slower when it runs slower
+echo $($PY "$CALIBRATE" "$HOST_CAL" "$BASE_RATE" "$SLOWDOWN" "$MIN_RATE") > calibration
+RATE=$(cut -d' ' -f3 calibration); HEARTBEAT=$(cut -d' ' -f4 calibration)
 bus="-i socketcan -c vcan0 --rate $RATE"
 
 candump -L vcan0 > bus1.log & dump=$!
 $PY -m postproc.cli sim $bus > sim1.log 2>&1 & sim=$!
 up sim1.log
 date +%s.%N > t1_start
-$PY -m postproc.cli stream "$PROG" $bus --sync periodic --report stream1.json > stream1.log 2>&1
+$PY -m postproc.cli stream "$PROG" $bus --sync periodic --heartbeat $HEARTBEAT --report stream1.json > stream1.log 2>&1
 echo $? > stream1.rc
 date +%s.%N > t1_end
 kill $sim; wait $sim
@@ -32,7 +33,7 @@ sleep 0.5; kill $dump
 candump -L vcan0 > bus2.log & dump=$!
 $PY -m postproc.cli sim $bus > sim2.log 2>&1 & sim=$!
 up sim2.log
-$PY -m postproc.cli stream "$LONG" $bus --sync periodic > stream2.log 2>&1 & stream=$!
+$PY -m postproc.cli stream "$LONG" $bus --sync periodic --heartbeat $HEARTBEAT > stream2.log 2>&1 & stream=$!
 i=0  # kill the simulator once some 100 SYNCs have gone by
 while [ $i -lt 1200 ]; do
     n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 100 ] && break

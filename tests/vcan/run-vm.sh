@@ -99,7 +99,7 @@ mount -t tmpfs run /host/run; mkdir -p /host/dev/shm && mount -t tmpfs shm /host
 mkdir -p /host$out && mount -t 9p -o \$o outshare /host$out || echo "init: cannot mount the results share"
 echo "init: guest up at \$(cut -d' ' -f1 /proc/uptime) s"
 chroot /host /usr/bin/env -i PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
-    HOME=/root TMPDIR=/run PYTHONDONTWRITEBYTECODE=1 NUMBA_CACHE_DIR=/run/numba OUT=$out \
+    HOME=/root TMPDIR=/run PYTHONDONTWRITEBYTECODE=1 NUMBA_CACHE_DIR=/run/numba NUMBA_CPU_NAME=generic OUT=$out \
     /bin/sh -c 'ip link add dev vcan0 type vcan && ip link set up vcan0 && exec /bin/sh $script'
 echo \$? > /host$out/guest.rc
 echo "init: guest done at \$(cut -d' ' -f1 /proc/uptime) s"
