@@ -1,6 +1,7 @@
 # Runs inside the VM (see run-vm.sh): vcan0 is up, $OUT is writable, job.env in it names
-# the project's Python and the programs. Two runs, each with the simulator and the
-# streamer as separate processes and the bus recorded by candump:
+# the project's Python and the programs. The simulator and the streamer run as separate
+# processes, the bus recorded by candump, twice against the same simulator (each start
+# of a Python process costs minutes when the host is busy):
 #   1. a whole job;  2. a longer job during which the simulator is killed.
 set -u
 . "$OUT/job.env"
@@ -11,7 +12,7 @@ up() {  # wait (emulation is slow) until the simulator says it listens
     i=0
     while ! grep -q "6 drives" "$1" 2>/dev/null; do
         sleep 0.5; i=$((i + 1))
-        if [ $i -gt 360 ]; then echo "simulator did not start" >> "$1"; return 1; fi
+        if [ $i -gt 600 ]; then echo "simulator did not start" >> "$1"; return 1; fi
     done
 }
 # the cycle and the heartbeat follow the guest's measured speed and timer lateness
@@ -27,15 +28,12 @@ date +%s.%N > t1_start
 $PY -m postproc.cli stream "$PROG" $bus --sync periodic --heartbeat $HEARTBEAT --report stream1.json > stream1.log 2>&1
 echo $? > stream1.rc
 date +%s.%N > t1_end
-kill $sim; wait $sim
 sleep 0.5; kill $dump
 
 candump -L vcan0 > bus2.log & dump=$!
-$PY -m postproc.cli sim $bus > sim2.log 2>&1 & sim=$!
-up sim2.log
 $PY -m postproc.cli stream "$LONG" $bus --sync periodic --heartbeat $HEARTBEAT > stream2.log 2>&1 & stream=$!
 i=0  # kill the simulator once some 100 SYNCs have gone by
-while [ $i -lt 1200 ]; do
+while [ $i -lt 4000 ]; do  # (the streamer itself may take minutes to start)
     n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 100 ] && break
     sleep 0.1; i=$((i + 1))
 done

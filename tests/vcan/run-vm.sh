@@ -109,7 +109,7 @@ chmod +x "$ir/init"
 (cd "$ir" && find . | cpio -o -H newc --quiet) > "$ir.cpio"
 rm -f "$out/guest.rc"
 log "booting (TCG)"
-timeout "${HEXAPOD_VM_TIMEOUT:-600}" qemu-system-x86_64 -accel tcg,thread=multi -cpu max -m 1536 -smp 2 \
+timeout "${HEXAPOD_VM_TIMEOUT:-840}" qemu-system-x86_64 -accel tcg,thread=multi -cpu max -m 1536 -smp 2 \
     -nographic -no-reboot -nic none -kernel "$cache/vmlinux" -initrd "$ir.cpio" \
     -append "console=ttyS0 quiet panic=-1" \
     -virtfs local,path=/,mount_tag=hostroot,security_model=none,readonly=on,multidevs=remap \
