@@ -123,7 +123,6 @@ class DriveBank:
         self.cycle_s = cycle_s or machine.cycle_s
         stroke = machine.stroke
         loop = loop or Loop()
-        self.loop = loop
         if isinstance(loop, ServoLoop):
             self.physics = ServoPhysics(
                 len(self.ids), self.cycle_s, loop, stroke, machine.spec.legs.max_accel_mm_s2

@@ -44,6 +44,13 @@ def add_master_arguments(p: argparse.ArgumentParser) -> None:
         help="heartbeat period the drives are told to produce (default: %(default)s)",
     )
     p.add_argument(
+        "--sdo-timeout",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="how long each SDO request waits for a drive's answer (default: %(default)s)",
+    )
+    p.add_argument(
         "--sync",
         choices=("loop", "periodic"),
         default="loop",
@@ -88,9 +95,12 @@ def master_config_of(args: argparse.Namespace, lockstep: bool = False) -> Master
         raise InputError("--following-window must be positive", "--following-window")
     if not 1 <= args.heartbeat <= 60000:
         raise InputError("--heartbeat must be 1..60000 ms", "--heartbeat")
+    if not 0 < args.sdo_timeout <= 60:
+        raise InputError("--sdo-timeout must be 0..60 s", "--sdo-timeout")
     return MasterConfig(
         node_ids=node_ids(args.nodes),
         heartbeat_ms=args.heartbeat,
+        sdo_timeout_s=args.sdo_timeout,
         following_window_mm=args.following_window,
         lockstep=lockstep,
         periodic_sync=args.sync == "periodic",

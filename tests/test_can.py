@@ -416,3 +416,13 @@ def test_periodic_sync_from_send_periodic():
         net.notifier.stop()
         sim_bus.shutdown()
         bus.shutdown()
+
+
+def test_the_sdo_timeout_is_the_masters_not_canopens():
+    r = Rig(sdo_timeout_s=2.5)
+    try:
+        with r.master as master:
+            assert {n.sdo.RESPONSE_TIMEOUT for n in master.nodes.values()} == {2.5}
+            master.bring_up()  # and the drives still answer within it
+    finally:
+        r.close()

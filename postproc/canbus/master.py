@@ -57,6 +57,9 @@ class MasterConfig:
     """Wait for every drive's answer each cycle instead of keeping wall-clock time
     (simulation and tests: deterministic and as fast as the drives answer)."""
     answer_timeout_s: float = 2.0
+    sdo_timeout_s: float = 1.0
+    """How long an SDO request waits for the drive's answer (canopen's own 0.3 s is
+    tight for drives on a busy or emulated host)."""
     missing_cycles: int = 3
     """A drive that has not answered for this many cycles, and for four heartbeat periods
     (so that a dead drive is reported as its heartbeat lost), is lost."""
@@ -171,6 +174,7 @@ class Master:
         eds = str(p.eds_path())
         for nid in self.ids:
             node = canopen.RemoteNode(nid, eds)
+            node.sdo.RESPONSE_TIMEOUT = self.cfg.sdo_timeout_s
             self.network.add_node(node)
             self.nodes[nid] = node
             self.network.subscribe(p.TPDO1_BASE + nid, self._on_tpdo)

@@ -20,18 +20,19 @@ up() {  # wait (emulation is slow) until the simulator says it listens
 echo $($PY "$CALIBRATE" "$HOST_CAL" "$BASE_RATE" "$SLOWDOWN" "$MIN_RATE") > calibration
 RATE=$(cut -d' ' -f3 calibration); HEARTBEAT=$(cut -d' ' -f4 calibration)
 bus="-i socketcan -c vcan0 --rate $RATE"
+master="--sync periodic --heartbeat $HEARTBEAT --sdo-timeout 10"  # SDOs: no deadline here
 
 candump -L vcan0 > bus1.log & dump=$!
 $PY -m postproc.cli sim $bus > sim1.log 2>&1 & sim=$!
 up sim1.log
 date +%s.%N > t1_start
-$PY -m postproc.cli stream "$PROG" $bus --sync periodic --heartbeat $HEARTBEAT --report stream1.json > stream1.log 2>&1
+$PY -m postproc.cli stream "$PROG" $bus $master --report stream1.json > stream1.log 2>&1
 echo $? > stream1.rc
 date +%s.%N > t1_end
 sleep 0.5; kill $dump
 
 candump -L vcan0 > bus2.log & dump=$!
-$PY -m postproc.cli stream "$LONG" $bus --sync periodic --heartbeat $HEARTBEAT > stream2.log 2>&1 & stream=$!
+$PY -m postproc.cli stream "$LONG" $bus $master > stream2.log 2>&1 & stream=$!
 i=0  # kill the simulator once some 100 SYNCs have gone by
 while [ $i -lt 4000 ]; do  # (the streamer itself may take minutes to start)
     n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 100 ] && break
