@@ -12,8 +12,10 @@ prints ``work latency rate heartbeat_ms``:
 - rate: BASE Hz when the guest runs its usual SLOWDOWN times slower than the host,
   proportionally slower when it runs slower, and slow enough that a period is at
   least 2.5 times the worst timer lateness; never below MIN;
-- heartbeat_ms: the drives' heartbeat period, at least 50 ms and at least the worst
-  lateness, so that three missed periods (the master's loss rule) mean a dead drive.
+- heartbeat_ms: the drives' heartbeat period, 50 ms at BASE Hz and as many cycles
+  at a slower rate (a guest that runs slower stalls for longer too), and at least the
+  worst lateness, so that three missed periods (the master's loss rule) and its
+  missing-answer rule (four periods) mean a dead drive, not a busy guest.
 """
 
 import math
@@ -51,5 +53,5 @@ else:
         late = max(late, time.perf_counter() - t - 0.001)
     rate = min(base * slowdown * host / speed, 1.0 / (2.5 * late))
     rate = max(low, min(base, int(rate)))
-    heartbeat = max(50, math.ceil(1000 * late))
+    heartbeat = max(math.ceil(50 * base / rate), math.ceil(1000 * late))
     print(f"{speed:.6f} {late:.6f} {rate} {heartbeat}")
