@@ -2,7 +2,7 @@
 
 The guest (tests/vcan/run-vm.sh) boots a stock Debian kernel, which has SocketCAN,
 with this machine's file system read-only; tests/vcan/guest.sh runs the two
-processes there at a cycle that follows the guest's measured speed (50 Hz when Python
+processes there at a cycle that follows the guest's measured speed (25 Hz when Python
 runs its usual ~12x slower under emulation) with the SYNC from python-can's
 send_periodic (the kernel's BCM), and records the bus with
 candump. Here the log is decoded with the project's DBC and compared with the
@@ -27,13 +27,14 @@ from postproc.canbus import protocol as p
 from postproc.canbus.master import Setpoints
 
 HERE = Path(__file__).parent / "vcan"
-BASE_RATE = 50
+BASE_RATE = 25
 """The cycle (Hz) when the guest runs at its usual speed, about SLOWDOWN times slower
-than the host; a slower guest (a busy host) gets a proportionally slower cycle, and one
+than the host (where the master's work per cycle takes about half a period: 50 Hz
+left it no margin); a slower guest (a busy host) gets a proportionally slower cycle, and one
 whose timers fire late a cycle at least 2.5 times its worst lateness, down to MIN_RATE
 (tests/vcan/calibrate.py), so the timing margins follow the guest's measured speed."""
 SLOWDOWN = 12
-MIN_RATE = 10
+MIN_RATE = 5
 SLACK_CYCLES = 4.5
 """Emulation slack on top of the heartbeat timeout when detecting a killed simulator."""
 
@@ -57,7 +58,7 @@ def rate_of(guest: Path) -> int:
 def detect_cycles(rate: int, heartbeat_ms: int) -> int:
     """Stated bound: a killed simulator is detected within this many cycles of its last
     frame (the master's timeout of three heartbeat periods, in cycles, plus the slack:
-    12 at 50 Hz and a 50 ms heartbeat)."""
+    9 at 25 Hz and a 50 ms heartbeat)."""
     return math.ceil(3 * heartbeat_ms / 1000 * rate + SLACK_CYCLES)
 
 
@@ -71,7 +72,7 @@ pytestmark = pytest.mark.skipif(
 def guest(tmp_path_factory):
     out = tmp_path_factory.mktemp("vcan")
     prog, long = out / "short.ngc", out / "long.ngc"
-    prog.write_text("G21 G90 G1 X2 F600\nG1 Y1\nG1 X0 Y0\nM2\n")
+    prog.write_text("G21 G90 G1 X10 F600\nG1 Y5\nG1 X0 Y0\nM2\n")  # 2.6 s
     long.write_text("G21 G90 G1 X20 F300\nG1 Y10\nG1 X0 Y0\nM2\n")
     cal = subprocess.run(
         [sys.executable, str(HERE / "calibrate.py")], capture_output=True, text=True, check=True

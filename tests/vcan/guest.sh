@@ -33,9 +33,9 @@ sleep 0.5; kill $dump
 
 candump -L vcan0 > bus2.log & dump=$!
 $PY -m postproc.cli stream "$LONG" $bus $master > stream2.log 2>&1 & stream=$!
-i=0  # kill the simulator once some 100 SYNCs have gone by
+i=0  # kill the simulator once some 50 SYNCs have gone by
 while [ $i -lt 4000 ]; do  # (the streamer itself may take minutes to start)
-    n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 100 ] && break
+    n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 50 ] && break
     sleep 0.1; i=$((i + 1))
 done
 kill -9 $sim
