@@ -30,7 +30,7 @@ from hil_sim.drive import DriveConfig, start_drives, stop_drives  # noqa: E402
 from hil_sim.servo import ServoLoop  # noqa: E402
 from postproc import kinematics as kin  # noqa: E402
 from postproc import machine as machine_mod  # noqa: E402
-from postproc.canbus.master import Master, MasterConfig  # noqa: E402
+from postproc.canbus.master import Master, MasterConfig, StreamError  # noqa: E402
 
 
 def cpu() -> float:
@@ -70,14 +70,21 @@ def run(rate: float, seconds: float, loop_name: str) -> None:
     n = int(rate * seconds)
     t = np.arange(n) / rate
     targets = home + 2.0 * np.sin(2 * np.pi * 0.5 * t)[:, None] * np.ones(6)
+    stopped = ""
     with Master(bus, m, MasterConfig(), cycle_s=1.0 / rate) as master:
         master.bring_up()
         c0, w0 = cpu(), time.perf_counter()
-        stats = master.stream(targets[k : k + 4096] for k in range(0, n, 4096))
+        try:
+            stats = master.stream(targets[k : k + 4096] for k in range(0, n, 4096))
+        except StreamError as exc:  # a starved process: a figure too
+            stats, stopped = None, f"; STOPPED: {exc}"
         wall, used = time.perf_counter() - w0, cpu() - c0
     stop_drives(bank, net)
     sim_bus.shutdown()
     bus.shutdown()
+    if stats is None:
+        print(f"{rate:6.0f} Hz, {seconds:g} s, {loop_name} drives: after {wall:.1f} s{stopped}")
+        return
     frames = stats.cycles * 13 / wall
     print(
         f"{rate:6.0f} Hz, {seconds:g} s, {loop_name} drives: {stats.cycles:,} cycles, on time "
