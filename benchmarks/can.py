@@ -30,7 +30,7 @@ from hil_sim.drive import DriveConfig, start_drives, stop_drives  # noqa: E402
 from hil_sim.servo import ServoLoop  # noqa: E402
 from postproc import kinematics as kin  # noqa: E402
 from postproc import machine as machine_mod  # noqa: E402
-from postproc.canbus.master import Master, MasterConfig, StreamError  # noqa: E402
+from postproc.canbus.master import Master, MasterConfig, StreamError, wait_until  # noqa: E402
 
 
 def cpu() -> float:
@@ -45,11 +45,7 @@ def floor(rate: float, seconds: float) -> None:
     t0 = time.perf_counter()
     for k in range(n):
         due = t0 + k * period
-        wait = due - time.perf_counter()
-        if wait > spin:
-            time.sleep(wait - spin)
-        while time.perf_counter() < due:
-            pass
+        wait_until(due, spin)
         offset = time.perf_counter() - due
         worst = max(worst, offset)
         late += offset > MasterConfig().late_fraction * period

@@ -69,6 +69,17 @@ class Motor:
         return A, B
 
 
+def zoh(
+    A: NDArray[np.float64], B: NDArray[np.float64], h: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Exact zero-order-hold maps of ẋ = A·x + B·u over ``h``: x' = Φ·x + Γ·u (B: n × m)."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * h)  # [[Φ, Γ], [0, I]]
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
 PAPER_KP = 43.0
 
 
@@ -89,14 +100,9 @@ class Actuator:
         self.loop = loop
         self.h = step_s
         A, B = motor.matrices()
-        n = len(B)
-        M = np.zeros((n + 1, n + 1))
-        M[:n, :n] = A
-        M[:n, n] = B
-        E = expm(M * step_s)  # zero-order hold: [[Φ, Γ], [0, 1]]
-        self.phi = E[:n, :n]
-        self.gamma = E[:n, n]
-        self.state = np.zeros(n)
+        self.phi, gamma = zoh(A, B[:, None], step_s)
+        self.gamma = gamma[:, 0]
+        self.state = np.zeros(len(B))
 
     @property
     def position(self) -> float:

@@ -50,11 +50,10 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
 from postproc.compiled import compiled
 
-from .actuator import Motor
+from .actuator import Motor, zoh
 
 
 @dataclass(frozen=True)
@@ -199,12 +198,12 @@ def _run(s, ctl, seg, par, phi, gam, ticks, powered, stopping, trace):  # pragma
             if powered[k]:
                 if stopping[k]:  # quick stop: decelerate the reference, then hold
                     vr = ctl[k, _VREF]
-                    dv = par[_AQS] * h
-                    ar = 0.0
-                    if abs(vr) > dv:
+                    if abs(vr) > par[_AQS] * h:
                         ar = -par[_AQS] if vr > 0 else par[_AQS]
-                    pr = ctl[k, _PREF] + (vr + 0.5 * ar * h) * h if abs(vr) > dv else ctl[k, _PREF]
-                    vr = vr + ar * h if abs(vr) > dv else 0.0
+                        pr = ctl[k, _PREF] + (vr + 0.5 * ar * h) * h
+                        vr += ar * h
+                    else:
+                        ar, pr, vr = 0.0, ctl[k, _PREF], 0.0
                     vm_ff, am_ff = vr, ar
                 else:
                     pr = _hermite(p0, v0, p1, v1, T, j * h / T)[0]  # at the measurement
@@ -299,19 +298,9 @@ def plant_maps(plant: Plant, h: float) -> tuple[NDArray[np.float64], NDArray[np.
     m = plant.motor
     if m.La <= 0:
         raise ValueError("the servo plant needs the armature inductance La > 0")
-    c = m.lead_mm / (2 * math.pi)
-    A = np.array(
-        [
-            [0.0, 1.0, 0.0],
-            [0.0, -m.Dm / m.Jm, c * m.Kt / m.Jm],
-            [0.0, -m.Kb / (c * m.La), -m.Ra / m.La],
-        ]
-    )
-    B = np.array([[0.0, 0.0], [0.0, -c / m.Jm], [1.0 / m.La, 0.0]])
-    M = np.zeros((5, 5))
-    M[:3, :3], M[:3, 3:] = A, B
-    E = expm(M * h)
-    return E[:3, :3].copy(), E[:3, 3:].copy()
+    A, B_u = m.matrices()  # state [x, v, i]
+    B_coulomb = np.array([0.0, -m.lead_mm / (2 * math.pi) / m.Jm, 0.0])
+    return zoh(A, np.column_stack([B_u, B_coulomb]), h)
 
 
 class ServoPhysics:

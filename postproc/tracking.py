@@ -150,12 +150,13 @@ def stream_tracked(stream: RecordingStream, frames: Iterable, tracker: Tracker) 
     """Stream pipeline frames while ``tracker`` compares each sample's commanded pose with
     the lengths answered when it was due; returns the cycle statistics."""
     commanded: deque = deque()
-    early = [stream.answer_delay]  # answers before the first setpoint was due
+    early = stream.answer_delay  # answers still to come before the first setpoint was due
 
     def drain() -> None:
+        nonlocal early
         actual = stream.take_actual()
-        skip = min(early[0], len(actual))
-        actual, early[0] = actual[skip:], early[0] - skip
+        skip = min(early, len(actual))
+        actual, early = actual[skip:], early - skip
         while len(actual) and commanded:
             f = commanded[0]
             k = min(len(actual), len(f.t))

@@ -45,15 +45,19 @@ class _Files(StaticFiles):
         return response
 
 
+_SPEC, _TITLE = "/openapi.json", "hexapod-post API"
+_FAVICON = "/ui/vendor/swagger-ui/favicon-32x32.png"
+
+
 @router.get("/docs")
 async def swagger_ui() -> HTMLResponse:
     """Swagger UI from the packaged copy (web/vendor), not a CDN: it works offline."""
     return get_swagger_ui_html(
-        openapi_url="/openapi.json",
-        title="hexapod-post API",
+        openapi_url=_SPEC,
+        title=_TITLE,
         swagger_js_url="/ui/vendor/swagger-ui/swagger-ui-bundle.js",
         swagger_css_url="/ui/vendor/swagger-ui/swagger-ui.css",
-        swagger_favicon_url="/ui/vendor/swagger-ui/favicon-32x32.png",
+        swagger_favicon_url=_FAVICON,
     )
 
 
@@ -61,10 +65,10 @@ async def swagger_ui() -> HTMLResponse:
 async def redoc() -> HTMLResponse:
     """ReDoc from the packaged copy, without web fonts from elsewhere."""
     return get_redoc_html(
-        openapi_url="/openapi.json",
-        title="hexapod-post API",
+        openapi_url=_SPEC,
+        title=_TITLE,
         redoc_js_url="/ui/vendor/redoc/redoc.standalone.js",
-        redoc_favicon_url="/ui/vendor/swagger-ui/favicon-32x32.png",
+        redoc_favicon_url=_FAVICON,
         with_google_fonts=False,
     )
 

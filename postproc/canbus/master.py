@@ -28,6 +28,15 @@ from ..machine import Machine
 from . import protocol as p
 
 
+def wait_until(due: float, spin_s: float) -> None:
+    """Return at ``due`` (perf_counter time): sleep until ``spin_s`` before it, spin the rest."""
+    wait = due - time.perf_counter()
+    if wait > spin_s:
+        time.sleep(wait - spin_s)
+    while time.perf_counter() < due:
+        pass
+
+
 class StreamError(Exception):
     """The stream was stopped: a drive fault, a lost drive, or a bad setpoint."""
 
@@ -347,11 +356,7 @@ class Master:
             return
         due = t0 + k * self.cycle_s
         if not self.cfg.lockstep:
-            wait = due - time.perf_counter()
-            if wait > self.cfg.spin_s:
-                time.sleep(wait - self.cfg.spin_s)
-            while time.perf_counter() < due:
-                pass
+            wait_until(due, self.cfg.spin_s)
         offset = time.perf_counter() - due
         with self.cond:
             self.cycle = k
