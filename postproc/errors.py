@@ -28,6 +28,10 @@ class InputError(Exception):
         self.column = column
         self.field = field
 
+    def __reduce__(self):
+        """Pickled whole (a worker process raises it again in the parent), place included."""
+        return type(self), (self.message, self.source, self.line, self.column, self.field)
+
     @property
     def where(self) -> str:
         """``source[:line[:column]]``, the place the error points at."""

@@ -105,8 +105,10 @@ def angular_rows(r: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.f
 
 
 @compiled(fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
-def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: no cover - compiled
-    """dq/ds and d²q/ds² of the six legs at one path point, into ``q1``/``q2`` (6,).
+def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J):  # pragma: no cover
+    """dq/ds and d²q/ds² of the six legs at one path point, into ``q1``/``q2`` (6,), and
+    the legs' Jacobian J (6, 6) = ∂q/∂P there (per mm of x, y, z; per deg of a, b, c), so
+    that q' = J·P' and q'' = J·P'' + (the part from the path's speed alone).
 
     ``R_work`` (9, 4) is scratch space: column 0 R_e's entries, column 1 R's, column 2
     the angles R was built for and their sines and cosines, column 3 E's entries, so
@@ -118,7 +120,8 @@ def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: 
     ω = E·θ' and α = E·θ'' + E'·θ' (' the derivative along the path):
         d'  = ω × g − R·p'
         d'' = α × g + ω × (ω × g) − 2 ω × (R·p') − R·p''
-        q' = n·d',   q'' = n·d'' + (|d'|² − q'²)/q,   n = d/q.
+        q' = n·d',   q'' = n·d'' + (|d'|² − q'²)/q,   n = d/q,
+    and ∂q/∂p = −Rᵀn, ∂q/∂θ_j = (g × n)·E_j (E_j column j of E, per rad).
     """
     k = math.pi / 180.0
     W = R_work
@@ -175,6 +178,13 @@ def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2):  # pragma: 
         d2z = a0 * gy - a1 * gx + (w0 * cyy - w1 * cx) - 2 * (w0 * v1 - w1 * v0) - c2
         r1 = (dx * d1x + dy * d1y + dz * d1z) / q
         q1[i] = r1
+        nx, ny, nz = dx / q, dy / q, dz / q
+        J[i, 0] = -(R00 * nx + R10 * ny + R20 * nz)
+        J[i, 1] = -(R01 * nx + R11 * ny + R21 * nz)
+        J[i, 2] = -(R02 * nx + R12 * ny + R22 * nz)
+        mx, my, mz = gy * nz - gz * ny, gz * nx - gx * nz, gx * ny - gy * nx
+        for j in range(3):
+            J[i, 3 + j] = k * (W[j, 3] * mx + W[3 + j, 3] * my + W[6 + j, 3] * mz)
         q2[i] = (dx * d2x + dy * d2y + dz * d2z) / q + (
             d1x * d1x + d1y * d1y + d1z * d1z - r1 * r1
         ) / q

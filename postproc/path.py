@@ -22,12 +22,13 @@ on their circle or helix and untrimmed programmed points are passed exactly.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import PathControl
+from .canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
 from .compiled import compiled
 
 KIND_LINE, KIND_ARC, KIND_BLEND, KIND_HOLD = 0, 1, 2, 3
@@ -47,6 +48,8 @@ STRAIGHT = 1e-9
 REVERSAL = -0.9995
 """Turns sharper than about 178° stop instead of blending."""
 _EPS = 1e-9
+BUFFER = 4096
+"""Canonical moves per buffer of the path stage (the planner's look-ahead grows from it)."""
 
 
 class MoveRows:
@@ -70,6 +73,62 @@ class MoveRows:
 
     def __len__(self) -> int:
         return len(self.kind)
+
+
+def path_blocks(
+    moves: Iterable[Move], limits, start: tuple[float, ...], buffer: int = BUFFER
+) -> Iterator[tuple[Pieces | None, bool]]:
+    """The path of a move stream, buffer by buffer: (pieces or None, final).
+
+    ``limits`` supplies the feeds, the weighting and the default tolerance (the
+    planner's ``Limits``); ``start`` is the machine position before the first move.
+    The last item has ``final`` True and closes the path at rest.
+    """
+    here = start
+    rows = MoveRows(here)
+    modes: dict[PathControl, int] = {}
+    builder = PathBuilder(limits, modes)
+    for m in moves:
+        cls = type(m)
+        if cls is Feed or cls is Arc or cls is Rapid:
+            end = m.end
+            if end == here and cls is not Arc:
+                continue
+            if cls is Rapid:
+                rows.speed.append(math.nan)
+            elif m.time is not None:
+                rows.speed.append(-m.time)
+            else:
+                rows.speed.append(m.feed / 60.0)
+            mode = modes.get(m.path)
+            if mode is None:
+                mode = modes[m.path] = len(modes)
+            rows.path.append(mode)
+            if cls is Arc:
+                rows.arc_rows.append(len(rows.kind))
+                a, b, _ = PLANE_AXES[m.plane]
+                sign = 1.0 if m.direction == "ccw" else -1.0
+                rows.arc.append((PLANE_CODE[m.plane], m.center[a], m.center[b], sign, m.turns))
+                rows.kind.append(KIND_ARC)
+            else:
+                rows.kind.append(KIND_LINE)
+            rows.end.extend(end)
+            rows.line.append(m.line)
+            rows.hold.append(0.0)
+            here = end
+        elif cls is Dwell or (cls is Event and m.stops_motion):
+            rows.kind.append(KIND_HOLD)
+            rows.end.extend(here)
+            rows.line.append(m.line)
+            rows.speed.append(0.0)
+            rows.path.append(-1)
+            rows.hold.append(m.seconds if cls is Dwell else 0.0)
+        else:
+            continue
+        if len(rows.kind) >= buffer:
+            yield builder.feed(rows, final=False), False
+            rows = MoveRows(here)
+    yield builder.feed(rows, final=True), True
 
 
 @dataclass

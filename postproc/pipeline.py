@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from . import kinematics as kin
 from . import posemap
@@ -27,8 +28,11 @@ from .canon import Move
 from .checks import Checker, Span, Stats
 from .errors import Refused
 from .fixture import Fixture
-from .gcode import GCodeWarning, parse_file, parse_text
+from .gcode import GCodeWarning
 from .machine import Machine
+from .path import path_blocks
+from .path_worker import remote_path_blocks
+from .program import Program
 from .trajectory import Planner
 
 FIT_FEED_NOTE = (
@@ -61,7 +65,9 @@ class Options:
     block_delete: bool = False
     parameters: dict[int, float] | None = None
     workers: int = 1
-    """2 runs the checks in a second process beside the planner (two cores)."""
+    """2 uses a second core: the path stage (reading the program, building its blended
+    path) runs in one worker process and the platform checks in another, beside the
+    planner."""
     fixture: Fixture = field(default_factory=Fixture)
     """Where the program's zero sits on the plate (docs/placement.md)."""
 
@@ -115,39 +121,41 @@ class Job:
         self.start = tuple(float(v) for v in posemap.home_position(machine))
         self.program_start = tuple(float(v) for v in self.options.fixture.to_machine(self.start))
         self.result = Result()
+        opts = self.options
+        self.reading = Program(
+            str(program),
+            text,
+            self.source,
+            strict=opts.strict,
+            block_delete=opts.block_delete,
+            parameters=opts.parameters,
+            fixture=opts.fixture,
+        )
 
     def program_moves(
         self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
     ) -> Iterator[Move]:
         """The program's canonical moves from ``position`` (machine coordinates), unplaced."""
-        opts = self.options
-        kw = dict(
-            strict=opts.strict,
-            block_delete=opts.block_delete,
-            parameters=opts.parameters,
-            warn=warn or (lambda w: None),
-            position=position,
-        )
-        if self.text:
-            return parse_text(str(self.program), source=self.source, **kw)
-        return parse_file(self.program, **kw)
-
-    def _moves(self, warn: Callable[[GCodeWarning], None]) -> Iterator[Move]:
-        moves = self.program_moves(self.program_start, warn)
-        return self.options.fixture.apply(moves, self.source)
+        return self.reading.moves(position, warn)
 
     def frames(self) -> Iterator[Frame]:
         """The checked sample stream of the whole program."""
         m = self.machine
         warnings: list[str] = [FIT_FEED_NOTE] if self.options.fit_feed else []
         planner = Planner(m, rate_hz=self.options.rate_hz, start=self.start)
-        checks: _Checks = (
-            _ProcessChecks(m, planner.dt)
-            if self.options.workers > 1
-            else _InlineChecks(m, planner.dt)
-        )
+        remote = self.options.workers > 1
+        checks: _Checks = _ProcessChecks(m, planner.dt) if remote else _InlineChecks(m, planner.dt)
+        blas = None
+        if remote:  # the path stage in a second process, beside the planner
+            path = remote_path_blocks(self.reading, planner.limits, self.start, warnings.append)
+            # the leg vectors' matrix products would start BLAS threads that spin on the
+            # cores the workers need (measured: 9.8 s against 7.0 s for 300 k lines)
+            blas = threadpool_limits(1)
+        else:
+            moves = self.reading.placed_moves(self.start, lambda w: warnings.append(str(w)))
+            path = path_blocks(moves, planner.limits, self.start)
         try:
-            for block in planner.samples(self._moves(lambda w: warnings.append(str(w)))):
+            for block in planner.timed(path):
                 feats, d, lengths, pose = map_block(m, block.pos)
                 checks.update(block.t, block.line, block.pos, (feats, d, lengths, pose))
                 yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
@@ -157,6 +165,10 @@ class Job:
         except BaseException:
             checks.close()
             raise
+        finally:
+            path.close()
+            if blas is not None:
+                blas.restore_original_limits()
         r = self.result
         r.spans = spans
         r.stats = stats
@@ -282,6 +294,7 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
     """Child process: platform checks on the ring slots it is told about; then results."""
     from multiprocessing import shared_memory
 
+    threadpool_limits(1)  # as in the planner's process (Job.frames)
     shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
     checks = _InlineChecks(m, dt, "platform")
     try:

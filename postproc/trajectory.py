@@ -27,23 +27,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
+from .canon import Move
 from .compiled import compiled
 from .kernels import leg_rates
 from .machine import Machine
-from .path import (
-    KIND_ARC,
-    KIND_BLEND,
-    KIND_HOLD,
-    KIND_LINE,
-    PLANE_AXES,
-    PLANE_CODE,
-    MoveRows,
-    PathBuilder,
-    Pieces,
-    evaluate,
-    point,
-)
+from .path import BUFFER, KIND_BLEND, KIND_HOLD, Pieces, evaluate, path_blocks, point
 from .rotation import matrix_from_rpy
 from .topp import solve
 
@@ -123,7 +111,7 @@ class Planner:
     limits kept them below it) describe the plan.
     """
 
-    BUFFER = 4096
+    BUFFER = BUFFER
     CHUNK = 16384
 
     def __init__(
@@ -143,51 +131,14 @@ class Planner:
 
     def samples(self, moves: Iterable[Move]) -> Iterator[SampleBlock]:
         """Sample blocks (at most CHUNK samples each) covering the whole program."""
-        here = self.start
-        rows = MoveRows(here)
-        paths: dict[PathControl, int] = {}
-        timeline = _Timeline(self, PathBuilder(self.limits, paths))
-        for m in moves:
-            cls = type(m)
-            if cls is Feed or cls is Arc or cls is Rapid:
-                end = m.end
-                if end == here and cls is not Arc:
-                    continue
-                if cls is Rapid:
-                    rows.speed.append(math.nan)
-                elif m.time is not None:
-                    rows.speed.append(-m.time)
-                else:
-                    rows.speed.append(m.feed / 60.0)
-                path = paths.get(m.path)
-                if path is None:
-                    path = paths[m.path] = len(paths)
-                rows.path.append(path)
-                if cls is Arc:
-                    rows.arc_rows.append(len(rows.kind))
-                    a, b, _ = PLANE_AXES[m.plane]
-                    sign = 1.0 if m.direction == "ccw" else -1.0
-                    rows.arc.append((PLANE_CODE[m.plane], m.center[a], m.center[b], sign, m.turns))
-                    rows.kind.append(KIND_ARC)
-                else:
-                    rows.kind.append(KIND_LINE)
-                rows.end.extend(end)
-                rows.line.append(m.line)
-                rows.hold.append(0.0)
-                here = end
-            elif cls is Dwell or (cls is Event and m.stops_motion):
-                rows.kind.append(KIND_HOLD)
-                rows.end.extend(here)
-                rows.line.append(m.line)
-                rows.speed.append(0.0)
-                rows.path.append(-1)
-                rows.hold.append(m.seconds if cls is Dwell else 0.0)
-            else:
-                continue
-            if len(rows.kind) >= self.BUFFER:
-                yield from timeline.feed(rows, final=False)
-                rows = MoveRows(here)
-        yield from timeline.feed(rows, final=True)
+        return self.timed(path_blocks(moves, self.limits, self.start, self.BUFFER))
+
+    def timed(self, blocks: Iterable[tuple[Pieces | None, bool]]) -> Iterator[SampleBlock]:
+        """Sample blocks of a path given as :func:`postproc.path.path_blocks` yields it
+        (here or from a worker process); the last block must be the final one."""
+        timeline = _Timeline(self)
+        for pieces, final in blocks:
+            yield from timeline.feed(pieces, final)
         self.duration = timeline.t_end
         self.sample_count = timeline.k
         self.slowed = timeline.slowed()
@@ -222,9 +173,8 @@ class _Grid:
 class _Timeline:
     """Look-ahead state between buffers: uncommitted pieces, the entry ṡ² and the clock."""
 
-    def __init__(self, planner: Planner, builder: PathBuilder) -> None:
+    def __init__(self, planner: Planner) -> None:
         self.p = planner
-        self.builder = builder
         self.pending: Pieces | None = None
         self.x_start = 0.0
         self.t_end = 0.0
@@ -240,8 +190,7 @@ class _Timeline:
         self.slowed_count = 0
         self.line_peak: tuple[int, float] | None = None  # the last line's peak, still open
 
-    def feed(self, rows: MoveRows, final: bool) -> Iterator[SampleBlock]:
-        new = self.builder.feed(rows, final)
+    def feed(self, new: Pieces | None, final: bool) -> Iterator[SampleBlock]:
         parts = [p for p in (self.pending, new) if p is not None and len(p)]
         self.pending = None
         if parts:
@@ -501,15 +450,23 @@ def _constraints(
     In blends each acceleration row is imposed twice, padded by ± the bulge between
     points that the second difference over the three points shows (|Δ²f|/8: the
     most a quadratic through them rises above its chords).
+
+    A leg's rows are left out where the axes' own rows already keep it within its
+    limit: with J = ∂q/∂P, q̈ = J·P̈ + c·x, and every moving axis has |P̈_j| ≤ h_j at
+    the same point, so |q̈| ≤ Σ_j |J_j|·h_j + |c|·X (plus the padding's |a|·U + |b|·X
+    in blends), X the largest speed cap of the interval's points (x never exceeds it
+    there) and U = X/(2Δ) the largest |u| between two such x.
     """
     leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
-    q1, q2 = np.empty(6), np.empty(6)
+    q1, q2, J = np.empty(6), np.empty(6), np.empty((6, 6))
     R_work = np.full((9, 4), np.nan)
+    h_axis = np.array([accel, accel, accel, accel_rot, accel_rot, accel_rot])
     ends = np.array(REACH_ENDS)
     inner = np.array(REACH_BLEND)
-    end = np.empty((4, 6))  # dP, ddP, q1, q2 at the last interval's end
+    end = np.empty((6, 6))  # dP, ddP, q1, q2, the legs' Σ|J_j|·h_j and c at the last end
     pa, pb = np.empty((len(inner), 12)), np.empty((len(inner), 12))  # rows a·u + b·x per point
+    p_sum, p_c = np.empty((len(inner), 6)), np.empty((len(inner), 6))  # the legs' bound terms
     last_piece, last_s = -1, 0.0
     for i in range(len(piece)):
         if delta[i] == 0.0:
@@ -518,17 +475,27 @@ def _constraints(
         reach = inner if kind[p] == KIND_BLEND else ends
         row = offs[i]
         pt = 0
+        x_top = 0.0
         for r in reach:
             s = sb[i] if r == 2.0 else sa[i] + 0.5 * r * delta[i]
             if r == 0.0 and p == last_piece and s == last_s:  # where the last one ended
                 for k in range(6):
                     dP[k], ddP[k], q1[k], q2[k] = end[0, k], end[1, k], end[2, k], end[3, k]
+                    p_sum[pt, k], p_c[pt, k] = end[4, k], end[5, k]
             else:
                 point(kind, length, p0, d, arc, coef, p, s, 2, P, dP, ddP)
-                leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2)
+                leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J)
+                for k in range(6):
+                    total, jdd = 0.0, 0.0
+                    for j in range(6):
+                        jdd += J[k, j] * ddP[j]
+                        if dP[j] != 0.0 or ddP[j] != 0.0:  # an axis at rest adds nothing
+                            total += abs(J[k, j]) * h_axis[j]
+                    p_sum[pt, k], p_c[pt, k] = total, abs(q2[k] - jdd)
             if r == 2.0:
                 for k in range(6):
                     end[0, k], end[1, k], end[2, k], end[3, k] = dP[k], ddP[k], q1[k], q2[k]
+                    end[4, k], end[5, k] = p_sum[pt, k], p_c[pt, k]
                 last_piece, last_s = p, s
             vx = math.sqrt(dP[0] ** 2 + dP[1] ** 2 + dP[2] ** 2)
             vr = math.sqrt(dP[3] ** 2 + dP[4] ** 2 + dP[5] ** 2)
@@ -549,6 +516,7 @@ def _constraints(
                 pa[pt, 2 * k + 1] = dP[k] + ahead * ddP[k]
                 pb[pt, 2 * k + 1] = ddP[k]
             metric = vr if math.isinf(feed[p]) else vx
+            x_top = max(x_top, cap)
             if r == 0.0:
                 xcap[i] = min(xcap[i], cap)
                 speed_of[i, 0] = metric
@@ -562,10 +530,20 @@ def _constraints(
         # blends: each point's limits padded by the bulge a quadratic through it and its
         # neighbours has between points (|Δ²f|/8), both signs: f ± Δ²f/8 within ±h
         signs = 2 if pt > 2 else 1
+        u_top = x_top / (2.0 * delta[i])
         for k in range(pt):
             c = min(max(k, 1), pt - 2) if signs == 2 else 0
             for q in range(12):
                 h = leg_accel if q % 2 == 0 else (accel if q < 6 else accel_rot)
+                if q % 2 == 0 and x_top < np.inf:
+                    bound = p_sum[k, q // 2] + p_c[k, q // 2] * x_top
+                    if signs == 2:
+                        bound += 0.125 * (
+                            abs(pa[c - 1, q] - 2.0 * pa[c, q] + pa[c + 1, q]) * u_top
+                            + abs(pb[c - 1, q] - 2.0 * pb[c, q] + pb[c + 1, q]) * x_top
+                        )
+                    if bound < h * (1.0 - 1e-9):  # the axes' rows keep this leg within h
+                        continue
                 for sign in range(signs):
                     pad_a, pad_b = 0.0, 0.0
                     if signs == 2:

@@ -241,7 +241,11 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
 
 
 def _child_init() -> None:
-    """Pool processes die with their parent (Linux), so a killed server leaves no orphans."""
+    """Pool processes die with their parent (Linux), so a killed server leaves no orphans;
+    one BLAS thread each, since the pool already runs a job per core."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
     try:
         import ctypes
         import signal

@@ -250,6 +250,7 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
     dP = (path(s + h) - path(s - h)) / (2 * h)
     ddP = (path(s + h) - 2 * P + path(s - h)) / h**2
     q1, q2 = np.empty((6, len(s))), np.empty((6, len(s)))
+    jac = np.empty((len(s), 6, 6))
     R_home = matrix_from_rpy(paper.home[3:])
     for k in range(len(s)):
         out1, out2 = np.empty(6), np.empty(6)
@@ -260,9 +261,15 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
             R_home,
             np.full((9, 4), np.nan),
         )
-        leg_rates(P[k], dP[k], ddP[k], *args, out1, out2)
+        leg_rates(P[k], dP[k], ddP[k], *args, out1, out2, jac[k])
         q1[:, k], q2[:, k] = out1, out2
     legs = [map_block(paper, path(s + k * h))[2] for k in (-1, 0, 1)]
     np.testing.assert_allclose(q1, (legs[2] - legs[0]) / (2 * h), atol=1e-6)
     np.testing.assert_allclose(q2, (legs[2] - 2 * legs[1] + legs[0]) / h**2, atol=2e-4)
     assert np.abs(q2).max() > 1e-3  # the case is not trivially flat
+    # the Jacobian, axis by axis, against central differences of the IK of the positions
+    for j in range(6):
+        e = np.zeros(6)
+        e[j] = h
+        fd = (map_block(paper, P + e)[2] - map_block(paper, P - e)[2]) / (2 * h)
+        np.testing.assert_allclose(jac[:, :, j].T, fd, atol=1e-6)

@@ -250,3 +250,74 @@ def test_two_processes_give_the_same_report(paper, tmp_path):
     np.testing.assert_array_equal(l1, l2)
     assert {v["quantity"] for v in one["violations"]} >= {"condition", "clearance", "length"}
     assert one == two
+
+
+def _zigzag(n: int) -> str:
+    """n short G1 moves that wander over the bed (several path buffers' worth)."""
+    lines = ["G21 G90 G64 P0.01", "G0 X0 Y0 Z48", "M123 (an unknown M-code: a warning)"]
+    for i in range(n):
+        lines.append(
+            f"G1 X{10 * math.sin(i / 40):.4f} Y{(i % 50) * 0.2:.4f} F{900 + 300 * (i % 3)}"
+        )
+    return "\n".join([*lines, "M2"]) + "\n"
+
+
+def test_the_path_worker_gives_the_same_stream_over_several_buffers(paper, tmp_path):
+    """The path stage in its own process (workers=2) against the same stage inline: the
+    same samples bit for bit, the same warnings in the same order, the same report."""
+    from postproc.path import BUFFER
+
+    prog = tmp_path / "long.ngc"
+    prog.write_text(_zigzag(2 * BUFFER + 500))
+    out = []
+    for workers in (1, 2):
+        job = Job(prog, paper, Options(workers=workers))
+        frames = list(job.frames())
+        out.append((job.report(), np.concatenate([f.lengths for f in frames])))
+    (one, l1), (two, l2) = out
+    np.testing.assert_array_equal(l1, l2)
+    assert one["warnings"] and one["warnings"] == two["warnings"]
+    assert one == two
+
+
+def test_a_gcode_error_in_the_path_worker_names_its_place(paper, tmp_path):
+    """An error the worker meets is raised in the planner's process as the same GCodeError,
+    file, line and column included, after the samples before it."""
+    from postproc.gcode import GCodeError
+
+    prog = tmp_path / "bad.ngc"
+    text = _zigzag(5000).replace("M2\n", "G1 X1 Q\nM2\n")
+    prog.write_text(text)
+    errors = []
+    for workers in (1, 2):
+        with pytest.raises(GCodeError) as info:
+            for _ in Job(prog, paper, Options(workers=workers)).frames():
+                pass
+        errors.append(info.value)
+    inline, remote = errors
+    assert str(remote) == str(inline)
+    assert (remote.source, remote.line, remote.column) == (str(prog), 5004, inline.column)
+
+
+def test_input_errors_pickle_with_their_place():
+    import pickle
+
+    from postproc.errors import InputError
+    from postproc.gcode import GCodeError
+
+    for e in (GCodeError("bad word", "a.ngc", 3, 7), InputError("no", "m.toml", field="legs")):
+        back = pickle.loads(pickle.dumps(e))
+        assert type(back) is type(e) and str(back) == str(e) and back.line == e.line
+
+
+def test_a_stream_left_early_stops_the_path_worker(paper, tmp_path):
+    """Closing the stream after its first frame ends the worker process (none is left)."""
+    import multiprocessing as mp
+
+    prog = tmp_path / "long.ngc"
+    prog.write_text(_zigzag(3 * 4096))
+    frames = Job(prog, paper, Options(workers=2)).frames()
+    next(frames)
+    assert mp.active_children()
+    frames.close()
+    assert not [p for p in mp.active_children() if p.is_alive()]
