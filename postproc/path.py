@@ -38,7 +38,7 @@ AXES_OF = np.array([PLANE_AXES[p] for p in ("XY", "ZX", "YZ")])
 BLEND_TENSION = 0.8
 """The blend's end tangents are 0.8·(2d) long: the least peak curvature for a given
 deviation over turns of 10°-135° (measured; the curve is then close to unit speed)."""
-BLEND_SAMPLES = (17, 65)
+BLEND_SAMPLES = (17, 33)
 """Points of each blend checked against the tolerance: a line-line blend is symmetric
 (its farthest point, the middle, is a sample), a blend with an arc is not."""
 TOLERANCE_SAFETY = 0.98
@@ -169,6 +169,13 @@ class Pieces:
     def __len__(self) -> int:
         return len(self.kind)
 
+    def __reduce__(self):
+        """Pickled compactly, for the path worker's pipe: the quintic coefficients of the
+        blends only (every other piece's are zero), half the bytes of a CAM program."""
+        blend = self.kind == KIND_BLEND
+        rest = {f.name: getattr(self, f.name) for f in fields(Pieces) if f.name != "coef"}
+        return _unpickle_pieces, (rest, blend, self.coef[blend])
+
     def take(self, idx: NDArray[np.int64] | slice) -> Pieces:
         """The pieces at ``idx`` (copies)."""
         return Pieces(**{f.name: np.array(getattr(self, f.name)[idx]) for f in fields(Pieces)})
@@ -179,6 +186,12 @@ class Pieces:
         return Pieces(
             **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Pieces)}
         )
+
+
+def _unpickle_pieces(rest: dict, blend: NDArray[np.bool_], coef: NDArray) -> Pieces:
+    full = np.zeros((len(blend), 6, 6))
+    full[blend] = coef
+    return Pieces(coef=full, **rest)
 
 
 def evaluate(

@@ -1,4 +1,4 @@
-"""The path stage (G-code → canonical moves → path pieces) in a spawned process.
+"""The path stage (G-code → canonical moves → path pieces) in a worker process.
 
 Reading the program and building its blended path is half of a job's work and
 needs nothing back from the timing stage, so with two cores it runs beside the
@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 
 from .path import Pieces, path_blocks
+from .processes import keep_freed_memory, worker_context
 from .program import Program
 
 
@@ -23,9 +24,7 @@ def remote_path_blocks(
     """What :func:`postproc.path.path_blocks` yields for the program's placed moves from
     the plate position ``start``, computed in a worker process; ``warn`` receives the
     interpreter's warnings (as text) in program order."""
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")
+    ctx = worker_context()
     recv_end, send_end = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_serve, args=(send_end, program, limits, start), daemon=True)
     proc.start()
@@ -56,6 +55,7 @@ def remote_path_blocks(
 
 def _serve(conn, program: Program, limits, start: tuple[float, ...]) -> None:
     """Worker process: the path blocks of the program, each sent with the warnings so far."""
+    keep_freed_memory()
     warnings: list[str] = []
     try:
         for pieces, final in path_blocks(

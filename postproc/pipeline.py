@@ -32,6 +32,7 @@ from .gcode import GCodeWarning
 from .machine import Machine
 from .path import path_blocks
 from .path_worker import remote_path_blocks
+from .processes import keep_freed_memory, worker_context
 from .program import Program
 from .trajectory import Planner
 
@@ -145,6 +146,7 @@ class Job:
         planner = Planner(m, rate_hz=self.options.rate_hz, start=self.start)
         remote = self.options.workers > 1
         checks: _Checks = _ProcessChecks(m, planner.dt) if remote else _InlineChecks(m, planner.dt)
+        keep_freed_memory()
         blas = None
         if remote:  # the path stage in a second process, beside the planner
             path = remote_path_blocks(self.reading, planner.limits, self.start, warnings.append)
@@ -295,6 +297,7 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
     from multiprocessing import shared_memory
 
     threadpool_limits(1)  # as in the planner's process (Job.frames)
+    keep_freed_memory()
     shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
     checks = _InlineChecks(m, dt, "platform")
     try:
@@ -342,15 +345,14 @@ def checked_job(
 
 class _ProcessChecks(_Checks):
     """Stroke, speed and acceleration here; joint angles, clearance and the condition
-    number in a spawned worker, fed through a shared-memory ring of blocks."""
+    number in a worker process, fed through a shared-memory ring of blocks."""
 
     def __init__(self, m: Machine, dt: float) -> None:
-        import multiprocessing as mp
         from multiprocessing import shared_memory
 
         self.local = _InlineChecks(m, dt, "legs")
         self.rows = Planner.CHUNK
-        ctx = mp.get_context("spawn")
+        ctx = worker_context()
         self.shm = shared_memory.SharedMemory(create=True, size=_SLOTS * 8 * self.rows * 8)
         self.free = ctx.Semaphore(_SLOTS)
         self.slot = 0

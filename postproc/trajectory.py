@@ -462,6 +462,7 @@ def _constraints(
     q1, q2, J = np.empty(6), np.empty(6), np.empty((6, 6))
     R_work = np.full((9, 4), np.nan)
     h_axis = np.array([accel, accel, accel, accel_rot, accel_rot, accel_rot])
+    h_moving = np.empty(6)
     ends = np.array(REACH_ENDS)
     inner = np.array(REACH_BLEND)
     end = np.empty((6, 6))  # dP, ddP, q1, q2, the legs' Σ|J_j|·h_j and c at the last end
@@ -485,12 +486,13 @@ def _constraints(
             else:
                 point(kind, length, p0, d, arc, coef, p, s, 2, P, dP, ddP)
                 leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J)
+                for j in range(6):  # an axis at rest adds nothing
+                    h_moving[j] = h_axis[j] if dP[j] != 0.0 or ddP[j] != 0.0 else 0.0
                 for k in range(6):
                     total, jdd = 0.0, 0.0
                     for j in range(6):
                         jdd += J[k, j] * ddP[j]
-                        if dP[j] != 0.0 or ddP[j] != 0.0:  # an axis at rest adds nothing
-                            total += abs(J[k, j]) * h_axis[j]
+                        total += abs(J[k, j]) * h_moving[j]
                     p_sum[pt, k], p_c[pt, k] = total, abs(q2[k] - jdd)
             if r == 2.0:
                 for k in range(6):
