@@ -139,13 +139,7 @@ def limits_of(machine: Machine) -> dict[str, float]:
 class Checker:
     """Checks sample blocks in order, keeping the state that spans block boundaries."""
 
-    def __init__(self, machine: Machine, dt: float, part: str = "all") -> None:
-        """``part``: ``all``, ``legs`` (pose bounds, stroke, speed, acceleration) or
-        ``platform`` (joint angles, clearance, condition number), so that the checks
-        can be split between two processes."""
-        if part not in ("all", "legs", "platform"):
-            raise ValueError(f"unknown check part {part!r}")
-        self.part = part
+    def __init__(self, machine: Machine, dt: float) -> None:
         self.m = machine
         self.dt = dt
         self.limits = limits_of(machine)
@@ -170,16 +164,11 @@ class Checker:
     ) -> None:
         """Check one block: poses (6, n), features (12, n), legs (3, 6, n), lengths (6, n)."""
         n = len(t)
-        if self.part != "platform":
-            self._legs(t, line, pose, lengths, n)
-            if self.part == "legs":
-                self._k0 += n
-                return
+        self._legs(t, line, pose, lengths, n)
         u = d / lengths[None]
-        if self.part != "legs":
-            self._angles(t, line, u, feats, n)
-            self._gaps(t, line, d, n)
-            self._platform(t, line, u, feats, n)
+        self._angles(t, line, u, feats, n)
+        self._gaps(t, line, d, n)
+        self._platform(t, line, u, feats, n)
         self._k0 += n
 
     def _legs(self, t: NDArray, line: NDArray, pose: NDArray, lengths: NDArray, n: int) -> None:

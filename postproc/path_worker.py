@@ -26,6 +26,7 @@ def remote_path_blocks(
     interpreter's warnings (as text) in program order."""
     ctx = worker_context()
     recv_end, send_end = ctx.Pipe(duplex=False)
+    _widen(send_end)
     proc = ctx.Process(target=_serve, args=(send_end, program, limits, start), daemon=True)
     proc.start()
     send_end.close()
@@ -54,23 +55,76 @@ def remote_path_blocks(
 
 
 def _serve(conn, program: Program, limits, start: tuple[float, ...]) -> None:
-    """Worker process: the path blocks of the program, each sent with the warnings so far."""
+    """Worker process: the path blocks of the program, each sent with the warnings so far.
+
+    A sender thread writes to the pipe while the next block is built, up to
+    ``AHEAD`` blocks behind it: the planner's demand comes in bursts (a block's
+    plan, then its samples), and a worker that can run ahead smooths them out
+    (with a single block in flight each side waited about a second per 300 k lines).
+    """
     keep_freed_memory()
+    outbox = _Sender(conn)
     warnings: list[str] = []
     try:
         for pieces, final in path_blocks(
             program.placed_moves(start, lambda w: warnings.append(str(w))), limits, start
         ):
-            conn.send(("block", pieces, final, warnings[:]))
+            outbox.put(("block", pieces, final, warnings[:]))
             warnings.clear()
-    except (BrokenPipeError, EOFError):  # the planner stopped reading: nobody to tell
-        pass
     except Exception as exc:  # report in the planner's process, never hang it
         try:
-            conn.send(("error", exc))
-        except (BrokenPipeError, EOFError):
-            pass
+            outbox.put(("error", exc))
         except Exception:  # an exception that does not pickle: its text still tells
-            conn.send(("error", RuntimeError(f"path worker failed: {exc!r}")))
+            outbox.put(("error", RuntimeError(f"path worker failed: {exc!r}")))
     finally:
-        conn.close()
+        outbox.close()
+
+
+AHEAD = 3
+"""Blocks the path worker may have built and not yet handed over."""
+
+
+class _Sender:
+    """Pickles in the caller's thread, writes to the pipe in its own (the GIL is released
+    while it writes); after a broken pipe (the planner stopped reading) it drops all."""
+
+    def __init__(self, conn) -> None:
+        import queue
+        import threading
+
+        self.conn = conn
+        self.queue: queue.Queue[bytes | None] = queue.Queue(maxsize=AHEAD - 1)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def put(self, item: tuple) -> None:
+        from multiprocessing.reduction import ForkingPickler
+
+        self.queue.put(bytes(ForkingPickler.dumps(item)))
+
+    def _run(self) -> None:
+        broken = False
+        while (data := self.queue.get()) is not None:
+            if not broken:
+                try:
+                    self.conn.send_bytes(data)
+                except OSError:  # BrokenPipeError included: nobody is reading any more
+                    broken = True
+
+    def close(self) -> None:
+        self.queue.put(None)
+        self.thread.join()
+        self.conn.close()
+
+
+def _widen(conn) -> None:
+    """A pipe of up to 1 MB instead of 64 kB, where the kernel allows it: a block of
+    pieces (megabytes) then crosses in a few writes instead of dozens of wake-ups."""
+    import fcntl
+
+    try:
+        with open("/proc/sys/fs/pipe-max-size") as f:
+            size = min(int(f.read()), 1 << 20)
+        fcntl.fcntl(conn.fileno(), fcntl.F_SETPIPE_SZ, size)
+    except (OSError, ValueError, AttributeError):
+        pass

@@ -268,13 +268,13 @@ class _Checks:
 
 
 class _InlineChecks(_Checks):
-    def __init__(self, m: Machine, dt: float, part: str = "all") -> None:
+    def __init__(self, m: Machine, dt: float) -> None:
         self.m = m
-        self.checker = Checker(m, dt, part)
+        self.checker = Checker(m, dt)
 
     def update(self, t, line, pos, mapped) -> None:
         if mapped is None:
-            mapped = map_block(self.m, pos, with_poses=self.checker.part != "platform")
+            mapped = map_block(self.m, pos)
         feats, d, lengths, pose = mapped
         self.checker.update(t, line, pose, feats, d, lengths)
 
@@ -293,13 +293,13 @@ def _slot_view(buf, slot: int, rows: int) -> NDArray[np.float64]:
 
 
 def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float) -> None:
-    """Child process: platform checks on the ring slots it is told about; then results."""
+    """Child process: the checks of the ring slots it is told about; then the results."""
     from multiprocessing import shared_memory
 
     threadpool_limits(1)  # as in the planner's process (Job.frames)
     keep_freed_memory()
     shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
-    checks = _InlineChecks(m, dt, "platform")
+    checks = _InlineChecks(m, dt)
     try:
         while True:
             item = inbox.recv()
@@ -344,13 +344,12 @@ def checked_job(
 
 
 class _ProcessChecks(_Checks):
-    """Stroke, speed and acceleration here; joint angles, clearance and the condition
-    number in a worker process, fed through a shared-memory ring of blocks."""
+    """Every check in a worker process, fed through a shared-memory ring of blocks (the
+    worker maps the positions again: cheaper than sending the legs' vectors)."""
 
     def __init__(self, m: Machine, dt: float) -> None:
         from multiprocessing import shared_memory
 
-        self.local = _InlineChecks(m, dt, "legs")
         self.rows = Planner.CHUNK
         ctx = worker_context()
         self.shm = shared_memory.SharedMemory(create=True, size=_SLOTS * 8 * self.rows * 8)
@@ -378,7 +377,6 @@ class _ProcessChecks(_Checks):
         except (BrokenPipeError, EOFError, OSError):
             self._failed()
         self.slot = (self.slot + 1) % _SLOTS
-        self.local.update(t, line, pos, mapped)
 
     def _failed(self):
         payload = "the worker exited"
@@ -400,19 +398,7 @@ class _ProcessChecks(_Checks):
             self._release()
         if status != "ok":
             raise RuntimeError(f"check worker failed: {payload}")
-        spans_p, stats_p, _ = payload
-        spans, stats, limits = self.local.finish()
-        for name in (
-            "condition_max",
-            "condition_bound",
-            "clearance_min",
-            "clearance_bound",
-            "base_angle_max",
-            "plate_angle_max",
-        ):
-            setattr(stats, name, getattr(stats_p, name))
-        spans = sorted(spans + spans_p, key=lambda s: (s.t_start, s.quantity, s.leg or 0))
-        return spans, stats, limits
+        return payload
 
     def _release(self) -> None:
         if self.shm is not None:

@@ -181,10 +181,7 @@ class _Timeline:
         self.k = 0  # next sample index (time k·dt)
         self.last_pos = np.array(planner.start, dtype=np.float64)
         self.last_line = 0
-        self.out_t: list[NDArray] = []
-        self.out_line: list[NDArray] = []
-        self.out_pos: list[NDArray] = []
-        self.out_n = 0
+        self._new_buffers()
         self.slowed_lines = np.empty(0, dtype=np.int64)  # the most slowed lines so far
         self.slowed_kept = np.empty(0)  # and the share of their feed they reached
         self.slowed_count = 0
@@ -221,20 +218,14 @@ class _Timeline:
         self.t_end = float(t0[-1] + dur[-1])
         dt = self.p.dt
         k_end = math.ceil(self.t_end / dt - 1e-9)
+        i = 0
         while self.k < k_end:
             m = min(k_end - self.k, Planner.CHUNK - self.out_n)
-            t = (self.k + np.arange(m)) * dt
-            i = np.clip(np.searchsorted(t0, t, side="right") - 1, 0, n - 1)
-            tau = np.clip(t - t0[i], 0.0, dur[i])
-            s = np.minimum(g.sa[i] + v[i] * tau + 0.5 * acc[i] * tau * tau, g.sb[i])
-            s = np.maximum(s, g.sa[i])
-            (pos,) = evaluate(pieces, g.piece[i], s, 0)
-            self.out_t.append(t)
-            part = g.piece[i]  # a blend's second half belongs to the move after it
-            self.out_line.append(
-                np.where(s >= 0.5 * pieces.length[part], pieces.line_b[part], pieces.line_a[part])
-            )
-            self.out_pos.append(pos)
+            i = _fill(
+                pieces.kind, pieces.length, pieces.p0, pieces.d, pieces.arc, pieces.coef,
+                pieces.line_a, pieces.line_b, g.piece, g.sa, g.sb, t0, dur, v, acc,
+                self.k, dt, i, self.out_n, m, self.out_t, self.out_line, self.out_pos,
+            )  # fmt: skip
             self.out_n += m
             self.k += m
             if self.out_n >= Planner.CHUNK:
@@ -298,21 +289,51 @@ class _Timeline:
 
     def _finish(self) -> Iterator[SampleBlock]:
         """The closing sample at the first cycle at or after the end, holding the end point."""
-        self.out_t.append(np.array([self.k * self.p.dt]))
-        self.out_line.append(np.array([self.last_line], dtype=np.int64))
-        self.out_pos.append(self.last_pos[None, :].copy())
+        j = self.out_n
+        self.out_t[j] = self.k * self.p.dt
+        self.out_line[j] = self.last_line
+        self.out_pos[j] = self.last_pos
         self.out_n += 1
         self.k += 1
         yield self._flush()
 
+    def _new_buffers(self) -> None:
+        self.out_t = np.empty(Planner.CHUNK)
+        self.out_line = np.empty(Planner.CHUNK, dtype=np.int64)
+        self.out_pos = np.empty((Planner.CHUNK, 6))
+        self.out_n = 0
+
     def _flush(self) -> SampleBlock:
-        block = SampleBlock(
-            np.concatenate(self.out_t),
-            np.concatenate(self.out_line).astype(np.int64),
-            np.concatenate(self.out_pos),
-        )
-        self.out_t, self.out_line, self.out_pos, self.out_n = [], [], [], 0
+        n = self.out_n
+        block = SampleBlock(self.out_t[:n], self.out_line[:n], self.out_pos[:n])
+        self._new_buffers()
         return block
+
+
+@compiled()
+def _fill(
+    kind, length, p0, d, arc, coef, line_a, line_b, piece, sa, sb, t0, dur, v, acc,
+    k0, dt, i, j0, m, out_t, out_line, out_pos,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Samples k0 … k0 + m − 1 (times k·dt) into rows j0 … of the outputs: the interval
+    each falls in (from interval i on: times only grow), s there under its constant s̈,
+    the position and the line. Returns the interval the last sample fell in."""
+    P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
+    n = len(t0)
+    for j in range(m):
+        t = (k0 + j) * dt
+        while i + 1 < n and t0[i + 1] <= t:
+            i += 1
+        tau = min(max(t - t0[i], 0.0), dur[i])
+        s = max(min(sa[i] + v[i] * tau + 0.5 * acc[i] * tau * tau, sb[i]), sa[i])
+        p = piece[i]
+        point(kind, length, p0, d, arc, coef, p, s, 0, P, dP, ddP)
+        out_t[j0 + j] = t
+        for a in range(6):
+            out_pos[j0 + j, a] = P[a]
+        # a blend's second half belongs to the move after it
+        out_line[j0 + j] = line_b[p] if s >= 0.5 * length[p] else line_a[p]
+    return i
 
 
 def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
@@ -463,6 +484,10 @@ def _constraints(
     R_work = np.full((9, 4), np.nan)
     h_axis = np.array([accel, accel, accel, accel_rot, accel_rot, accel_rot])
     h_moving = np.empty(6)
+    h_row = np.empty(12)  # the limit of each row: leg k at 2k, axis k at 2k + 1
+    for k in range(6):
+        h_row[2 * k], h_row[2 * k + 1] = leg_accel, h_axis[k]
+    pad_a, pad_b = np.empty(12), np.empty(12)
     ends = np.array(REACH_ENDS)
     inner = np.array(REACH_BLEND)
     end = np.empty((6, 6))  # dP, ddP, q1, q2, the legs' Σ|J_j|·h_j and c at the last end
@@ -533,26 +558,23 @@ def _constraints(
         # neighbours has between points (|Δ²f|/8), both signs: f ± Δ²f/8 within ±h
         signs = 2 if pt > 2 else 1
         u_top = x_top / (2.0 * delta[i])
+        for q in range(12):  # the pads: pt is 3 in blends, so one second difference each
+            if signs == 2:
+                pad_a[q] = 0.125 * (pa[0, q] - 2.0 * pa[1, q] + pa[2, q])
+                pad_b[q] = 0.125 * (pb[0, q] - 2.0 * pb[1, q] + pb[2, q])
+            else:
+                pad_a[q], pad_b[q] = 0.0, 0.0
         for k in range(pt):
-            c = min(max(k, 1), pt - 2) if signs == 2 else 0
             for q in range(12):
-                h = leg_accel if q % 2 == 0 else (accel if q < 6 else accel_rot)
+                h = h_row[q]
                 if q % 2 == 0 and x_top < np.inf:
                     bound = p_sum[k, q // 2] + p_c[k, q // 2] * x_top
-                    if signs == 2:
-                        bound += 0.125 * (
-                            abs(pa[c - 1, q] - 2.0 * pa[c, q] + pa[c + 1, q]) * u_top
-                            + abs(pb[c - 1, q] - 2.0 * pb[c, q] + pb[c + 1, q]) * x_top
-                        )
+                    bound += abs(pad_a[q]) * u_top + abs(pad_b[q]) * x_top
                     if bound < h * (1.0 - 1e-9):  # the axes' rows keep this leg within h
                         continue
                 for sign in range(signs):
-                    pad_a, pad_b = 0.0, 0.0
-                    if signs == 2:
-                        f = 0.125 if sign == 0 else -0.125
-                        pad_a = f * (pa[c - 1, q] - 2.0 * pa[c, q] + pa[c + 1, q])
-                        pad_b = f * (pb[c - 1, q] - 2.0 * pb[c, q] + pb[c + 1, q])
-                    a, b = pa[k, q] + pad_a, pb[k, q] + pad_b
+                    f = 1.0 if sign == 0 else -1.0
+                    a, b = pa[k, q] + f * pad_a[q], pb[k, q] + f * pad_b[q]
                     if a != 0.0 or b != 0.0:  # an axis that does not move adds no row
                         A[row], B[row], H[row] = a, b, h
                         row += 1
