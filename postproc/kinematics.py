@@ -10,6 +10,7 @@ stays bounded and no Python loop runs per pose.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from itertools import combinations
@@ -17,6 +18,7 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .compiled import compiled
 from .kernels import angular_rows, euler_rate_axes, rotation_entries
 from .machine import Machine
 
@@ -86,6 +88,26 @@ def leg_vectors(machine: Machine, features: NDArray[np.float64]) -> NDArray[np.f
     """
     M, b = _ik_tables(machine)
     return (M @ features - b[:, None]).reshape(3, 6, -1)
+
+
+def leg_lengths(machine: Machine, features: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Leg lengths (6, n) from features (12, n) without the leg vectors: |T + R·P_i − B_i|
+    in one compiled pass, sample by sample along each leg's contiguous rows."""
+    out = np.empty((6, features.shape[1]))
+    _lengths_rows(machine.plate_joints, machine.base_joints, np.ascontiguousarray(features), out)
+    return out
+
+
+@compiled()
+def _lengths_rows(plate, base, f, out):  # pragma: no cover - compiled
+    for i in range(6):
+        px, py, pz = plate[i, 0], plate[i, 1], plate[i, 2]
+        bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+        for j in range(f.shape[1]):
+            dx = f[0, j] * px + f[1, j] * py + f[2, j] * pz + f[9, j] - bx
+            dy = f[3, j] * px + f[4, j] * py + f[5, j] * pz + f[10, j] - by
+            dz = f[6, j] * px + f[7, j] * py + f[8, j] * pz + f[11, j] - bz
+            out[i, j] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def extension(machine: Machine, lengths: ArrayLike) -> NDArray[np.float64]:

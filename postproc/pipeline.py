@@ -158,8 +158,7 @@ class Job:
             path = path_blocks(moves, planner.limits, self.start)
         try:
             for block in planner.timed(path):
-                feats, d, lengths, pose = map_block(m, block.pos)
-                checks.update(block.t, block.line, block.pos, (feats, d, lengths, pose))
+                lengths, pose = checks.take(block.t, block.line, block.pos)
                 yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
                 if self.progress is not None:
                     self.progress(int(block.line[-1]), float(block.t[-1]))
@@ -249,14 +248,15 @@ def map_block(
     """Features (12, n), leg vectors (3, 6, n), lengths (6, n) and poses (6, n) of positions."""
     feats = posemap.features(m, pos)
     d = kin.leg_vectors(m, feats)
-    lengths = np.sqrt(np.einsum("cin,cin->in", d, d))
+    lengths = kin.leg_lengths(m, feats)
     return feats, d, lengths, posemap.poses(m, feats) if with_poses else None
 
 
 class _Checks:
     """Where the checks of one pass run (here, or in a worker process)."""
 
-    def update(self, t: NDArray, line: NDArray, pos: NDArray, mapped: tuple | None) -> None:
+    def take(self, t: NDArray, line: NDArray, pos: NDArray) -> tuple[NDArray, NDArray]:
+        """Check a block (or hand it to the worker); its leg lengths and poses (6, n)."""
         raise NotImplementedError
 
     def finish(self) -> tuple[list[Span], Stats, dict[str, float]]:
@@ -272,11 +272,10 @@ class _InlineChecks(_Checks):
         self.m = m
         self.checker = Checker(m, dt)
 
-    def update(self, t, line, pos, mapped) -> None:
-        if mapped is None:
-            mapped = map_block(self.m, pos)
-        feats, d, lengths, pose = mapped
+    def take(self, t, line, pos):
+        feats, d, lengths, pose = map_block(self.m, pos)
         self.checker.update(t, line, pose, feats, d, lengths)
+        return lengths, pose
 
     def finish(self):
         ck = self.checker
@@ -309,7 +308,7 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
             v = _slot_view(shm.buf, slot, rows)
             t, line, pos = v[0, :n].copy(), v[1, :n].astype(np.int64), v[2:, :n].T.copy()
             free.release()
-            checks.update(t, line, pos, None)
+            checks.take(t, line, pos)
         outbox.send(("ok", checks.finish()))
     except BaseException as exc:  # report, never hang the parent
         import traceback
@@ -350,6 +349,7 @@ class _ProcessChecks(_Checks):
     def __init__(self, m: Machine, dt: float) -> None:
         from multiprocessing import shared_memory
 
+        self.m = m
         self.rows = Planner.CHUNK
         ctx = worker_context()
         self.shm = shared_memory.SharedMemory(create=True, size=_SLOTS * 8 * self.rows * 8)
@@ -363,7 +363,7 @@ class _ProcessChecks(_Checks):
         inbox.close()
         outbox.close()
 
-    def update(self, t, line, pos, mapped) -> None:
+    def take(self, t, line, pos):
         n = len(t)
         while not self.free.acquire(timeout=1.0):
             if not self.proc.is_alive():
@@ -377,6 +377,8 @@ class _ProcessChecks(_Checks):
         except (BrokenPipeError, EOFError, OSError):
             self._failed()
         self.slot = (self.slot + 1) % _SLOTS
+        feats = posemap.features(self.m, pos)  # what the frame needs, not the leg vectors
+        return kin.leg_lengths(self.m, feats), posemap.poses(self.m, feats)
 
     def _failed(self):
         payload = "the worker exited"

@@ -273,3 +273,21 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
         e[j] = h
         fd = (map_block(paper, P + e)[2] - map_block(paper, P - e)[2]) / (2 * h)
         np.testing.assert_allclose(jac[:, :, j].T, fd, atol=1e-6)
+
+
+def test_leg_lengths_from_features_match_the_inverse(paper):
+    """The compiled lengths from [R entries, T] against the closed-form inverse of the same
+    poses, and against |leg_vectors|."""
+    from postproc.rotation import matrix_from_rpy
+
+    rng = np.random.default_rng(7)
+    poses = np.column_stack(
+        [rng.uniform(-20, 20, (50, 2)), rng.uniform(420, 460, 50), rng.uniform(-8, 8, (50, 3))]
+    )
+    feats = np.vstack(
+        [np.stack([matrix_from_rpy(p[3:]).ravel() for p in poses], axis=1), poses[:, :3].T]
+    )
+    lengths = kin.leg_lengths(paper, feats)
+    np.testing.assert_allclose(lengths.T, kin.inverse(paper, poses), atol=1e-9)
+    d = kin.leg_vectors(paper, feats)
+    np.testing.assert_allclose(lengths, np.sqrt((d * d).sum(axis=0)), atol=1e-9)
