@@ -454,6 +454,7 @@ class PathBuilder:
             "mode": mode_code,
             "tol": tol,
             "stop_mode": (mode_code == 2) | hold,
+            "coef": np.zeros((n, 6, 6)),  # moves are no blends: for the evaluation kernel
         }
         return mv
 
@@ -472,9 +473,15 @@ class PathBuilder:
                 disc >= 0, (a * T - np.sqrt(np.maximum(disc, 0))) / 2, np.sqrt(a * span)
             )
 
-    def _ends(self, mv: dict[str, NDArray], idx: NDArray, s: NDArray) -> tuple:
-        pc = _as_pieces(mv, idx)
-        return evaluate(pc, np.arange(len(idx)), s)
+    def _ends(self, mv: dict[str, NDArray], idx: NDArray, s: NDArray, order: int = 2) -> tuple:
+        """P and its derivatives (to ``order``) of the untrimmed moves idx at parameters s."""
+        out = np.empty((order + 1, len(idx), 6))
+        _evaluate(
+            mv["kind"], mv["length"], mv["p0"], mv["d"], mv["arc"], mv["coef"],
+            np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(s, dtype=np.float64),
+            order, out,
+        )  # fmt: skip
+        return tuple(out)
 
     def _corners(self, mv: dict[str, NDArray]):
         """Blend trims d (n−1,) at every corner, stops where no blend can be made, and
@@ -546,11 +553,9 @@ class PathBuilder:
         f = np.linspace(0.0, 1.0, k)
         s1 = (L[c] - dd)[:, None] + f[None] * dd[:, None]
         s2 = f[None] * dd[:, None]
-        pa = _as_pieces(mv, c)
-        pb = _as_pieces(mv, c + 1)
-        reps = np.repeat(np.arange(len(c)), k)
-        prog1 = evaluate(pa, reps, s1.ravel(), 0)[0].reshape(len(c), k, 6)
-        prog2 = evaluate(pb, reps, s2.ravel(), 0)[0].reshape(len(c), k, 6)
+        reps = np.repeat(c, k)
+        prog1 = self._ends(mv, reps, s1.ravel(), 0)[0].reshape(len(c), k, 6)
+        prog2 = self._ends(mv, reps + 1, s2.ravel(), 0)[0].reshape(len(c), k, 6)
         sag1 = self._sagitta(mv, c, dd / (k - 1))
         sag2 = self._sagitta(mv, c + 1, dd / (k - 1))
         samples = BLEND_SAMPLES[0] if k == 2 else BLEND_SAMPLES[1]
