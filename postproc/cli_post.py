@@ -57,8 +57,9 @@ def register_post(sub: argparse._SubParsersAction) -> None:
         "--jobs",
         type=int,
         metavar="N",
-        help="processes: 2 checks in a second process (default: 2 for programs over 1 MB "
-        "on a machine with two cores or more, else 1)",
+        help="processes: 2 reads the program and checks the samples in worker processes "
+        "beside the planner (default: 2 for programs over 1 MB on a machine with two cores "
+        "or more, else 1)",
     )
     p.set_defaults(func=run_post)
 
