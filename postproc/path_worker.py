@@ -93,14 +93,14 @@ class _Sender:
         import threading
 
         self.conn = conn
-        self.queue: queue.Queue[bytes | None] = queue.Queue(maxsize=AHEAD - 1)
+        self.queue: queue.Queue[memoryview | None] = queue.Queue(maxsize=AHEAD - 1)
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
     def put(self, item: tuple) -> None:
         from multiprocessing.reduction import ForkingPickler
 
-        self.queue.put(bytes(ForkingPickler.dumps(item)))
+        self.queue.put(ForkingPickler.dumps(item))  # a view of its own buffer: no copy
 
     def _run(self) -> None:
         broken = False
