@@ -203,9 +203,11 @@ class Checker:
         )
 
         hist = np.concatenate([self._prev, lengths], axis=1)
-        v = np.abs(_tail(np.diff(hist, axis=1), n)) * (1.0 / self.dt)
-        a = np.abs(_tail(np.diff(hist, 2, axis=1), n)) * (1.0 / self.dt**2)
-        j = np.abs(_tail(np.diff(hist, 3, axis=1), n)) * (1.0 / self.dt**3)
+        d1 = np.diff(hist, axis=1)
+        d2 = np.diff(d1, axis=1)  # what np.diff(hist, 2) computes, without starting over
+        v = np.abs(_tail(d1, n)) * (1.0 / self.dt)
+        a = np.abs(_tail(d2, n)) * (1.0 / self.dt**2)
+        j = np.abs(_tail(np.diff(d2, axis=1), n)) * (1.0 / self.dt**3)
         self._prev = hist[:, -3:]
         v_hi, a_hi = v.max(axis=1), a.max(axis=1)
         np.maximum(st.speed_max, v_hi, out=st.speed_max)
