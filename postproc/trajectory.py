@@ -360,6 +360,7 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
     )
     _constraints(
         pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, pc.feed, pc.feed_rot,
+        _legs_follow(machine, lim, pc),
         piece, sa, sb, delta,
         machine.base_joints, machine.plate_joints, machine.tool_tip, _home_rotation(machine),
         lims, xcap, speed_of, offs, used, A, B, H,
@@ -446,6 +447,23 @@ def _spacing(lim: Limits, pc: Pieces) -> tuple[NDArray, NDArray, NDArray, NDArra
     return piece, j, sa, sb
 
 
+def _legs_follow(machine: Machine, lim: Limits, pc: Pieces) -> NDArray[np.bool_]:
+    """Pieces on which no leg limit can bind, so the kinematics need not be evaluated.
+
+    On a piece that turns none of a, b, c, a leg's rate is q' = n·R·p' with n its unit
+    vector, so |q'| ≤ |p'| and its speed never exceeds the path's: a feed below the
+    legs' speed limit keeps them below it. Its acceleration is J·P̈ + (|p'|² − q'²)/q·ṡ²
+    with Σ|J_j| ≤ √3 over x, y, z, so |q̈| ≤ √3·a + v²/q_min for path acceleration a
+    and speed v ≤ feed, q_min the retracted length (shorter is a length violation the
+    checks report). Where that stays under half the legs' limit (room for the stretch
+    between grid points), the axes' own rows decide.
+    """
+    still = ~np.any(pc.d[:, 3:], axis=1) & ~np.any(pc.coef[:, 1:, 3:], axis=(1, 2))
+    slow = pc.feed <= 0.999 * lim.leg_speed
+    bound = math.sqrt(3.0) * lim.accel + pc.feed**2 / machine.min_length
+    return still & slow & (bound <= 0.5 * lim.leg_accel)
+
+
 def _home_rotation(machine: Machine) -> NDArray[np.float64]:
     """R_home (3, 3): the plate's rotation at its home pose."""
     return matrix_from_rpy(machine.home[3:])
@@ -457,7 +475,7 @@ REACH_BLEND = (0.0, 1.0, 2.0)
 
 @compiled()
 def _constraints(
-    kind, length, p0, d, arc, coef, feed, feed_rot, piece, sa, sb, delta,
+    kind, length, p0, d, arc, coef, feed, feed_rot, follow, piece, sa, sb, delta,
     base, plate, tip, R_home, lims, xcap, speed_of, offs, used, A, B, H,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every limit as rows |A·u + B·x| ≤ H per interval, speed caps at the grid points.
@@ -472,11 +490,13 @@ def _constraints(
     points that the second difference over the three points shows (|Δ²f|/8: the
     most a quadratic through them rises above its chords).
 
-    A leg's rows are left out where the axes' own rows already keep it within its
-    limit: with J = ∂q/∂P, q̈ = J·P̈ + c·x, and every moving axis has |P̈_j| ≤ h_j at
-    the same point, so |q̈| ≤ Σ_j |J_j|·h_j + |c|·X (plus the padding's |a|·U + |b|·X
-    in blends), X the largest speed cap of the interval's points (x never exceeds it
-    there) and U = X/(2Δ) the largest |u| between two such x.
+    On pieces where ``follow`` says no leg limit can bind (see ``_legs_follow``) the
+    legs are not evaluated at all. Elsewhere a leg's rows are left out where the axes'
+    own rows already keep it within its limit: with J = ∂q/∂P, q̈ = J·P̈ + c·x, and
+    every moving axis has |P̈_j| ≤ h_j at the same point, so |q̈| ≤ Σ_j |J_j|·h_j + |c|·X
+    (plus the padding's |a|·U + |b|·X in blends), X the largest speed cap of the
+    interval's points (x never exceeds it there) and U = X/(2Δ) the largest |u|
+    between two such x.
     """
     leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
@@ -498,6 +518,7 @@ def _constraints(
         if delta[i] == 0.0:
             continue
         p = piece[i]
+        watch_legs = not follow[p]
         reach = inner if kind[p] == KIND_BLEND else ends
         row = offs[i]
         pt = 0
@@ -510,6 +531,10 @@ def _constraints(
                     p_sum[pt, k], p_c[pt, k] = end[4, k], end[5, k]
             else:
                 point(kind, length, p0, d, arc, coef, p, s, 2, P, dP, ddP)
+            if not watch_legs:
+                for k in range(6):
+                    q1[k], q2[k] = 0.0, 0.0
+            elif not (r == 0.0 and p == last_piece and s == last_s):
                 leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J)
                 for j in range(6):  # an axis at rest adds nothing
                     h_moving[j] = h_axis[j] if dP[j] != 0.0 or ddP[j] != 0.0 else 0.0
@@ -567,6 +592,8 @@ def _constraints(
         for k in range(pt):
             for q in range(12):
                 h = h_row[q]
+                if q % 2 == 0 and not watch_legs:
+                    continue
                 if q % 2 == 0 and x_top < np.inf:
                     bound = p_sum[k, q // 2] + p_c[k, q // 2] * x_top
                     bound += abs(pad_a[q]) * u_top + abs(pad_b[q]) * x_top

@@ -167,3 +167,38 @@ def test_rapids_and_feed_caps(m):
     a = m.spec.motion.max_accel_mm_s2 * PLAN_MARGIN
     assert fast.duration == pytest.approx(300 / v + v / a, rel=1e-3)
     assert np.diff(pos[:, 0]).max() / fast.dt <= v * (1 + 1e-9)
+
+
+def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
+    """Where the planner skips the legs (translation only, a slow enough feed), the lemma it
+    relies on holds at points all along those pieces: |q'| ≤ |p'|, Σ|∂q/∂xyz| ≤ √3 and the
+    speed-only part of q'' within |p'|²/q_min; so the legs' speed stays under the feed and
+    their acceleration under √3·a + v²/q_min, which the pieces' feeds keep under half
+    the legs' limit."""
+    from postproc import posemap
+    from postproc.kernels import leg_rates
+    from postproc.path import path_blocks, point
+    from postproc.trajectory import Limits, _home_rotation, _legs_follow
+
+    start = tuple(posemap.home_position(m))
+    lim = Limits.of(m)
+    text = "G64 P0.02\nG1 X5 Y2 Z48 F1500\nG2 X10 Y-3 I5 J0\nG1 X-20 Z52\nG0 X20 Y20\n"
+    text += "G1 A5 F600\nM2\n"
+    (pc, _), *_ = [b for b in path_blocks(parse_text(text, position=start), lim, start) if b[0]]
+    follow = _legs_follow(m, lim, pc)
+    assert follow.any() and not follow.all()  # the A move's pieces get the legs evaluated
+    P, dP, ddP, q1, q2 = (np.empty(6) for _ in range(5))
+    J = np.empty((6, 6))
+    work = np.full((9, 4), np.nan)
+    args = (m.base_joints, m.plate_joints, m.tool_tip, _home_rotation(m), work)
+    checked = 0
+    for i in np.flatnonzero(follow):
+        for s in np.linspace(pc.s0[i], pc.s1[i], 9):
+            point(pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, i, s, 2, P, dP, ddP)
+            leg_rates(P, dP, ddP, *args, q1, q2, J)
+            v = np.linalg.norm(dP[:3])
+            assert np.all(np.abs(q1) <= v * (1 + 1e-12))
+            assert np.all(np.abs(J[:, :3]).sum(axis=1) <= math.sqrt(3) + 1e-12)
+            assert np.all(np.abs(q2 - J @ ddP) <= v**2 / m.min_length + 1e-12)
+            checked += 1
+    assert checked > 20
