@@ -51,6 +51,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     except KeyboardInterrupt:
         return 130
+    except SystemError as exc:  # Ctrl-C while numba loads a kernel comes wrapped in one
+        if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            return 130
+        raise
 
 
 if __name__ == "__main__":  # pragma: no cover

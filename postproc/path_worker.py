@@ -71,6 +71,8 @@ def _serve(conn, program: Program, limits, start: tuple[float, ...]) -> None:
         ):
             outbox.put(("block", pieces, final, warnings[:]))
             warnings.clear()
+    except KeyboardInterrupt:  # Ctrl-C reaches the whole group: the planner's process decides
+        pass
     except Exception as exc:  # report in the planner's process, never hang it
         try:
             outbox.put(("error", exc))

@@ -321,3 +321,66 @@ def test_a_stream_left_early_stops_the_path_worker(paper, tmp_path):
     assert mp.active_children()
     frames.close()
     assert not [p for p in mp.active_children() if p.is_alive()]
+
+
+def test_ctrl_c_while_a_kernel_loads_exits_130_without_a_traceback(monkeypatch):
+    """numba wraps a KeyboardInterrupt met while it loads a kernel in a SystemError."""
+    from postproc import cli_post
+
+    def interrupted(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("CPUDispatcher returned a result with an exception set") from exc
+
+    monkeypatch.setattr(cli_post, "run_post", interrupted)
+    assert main(["post"]) == 130
+
+    def broken(args):
+        raise SystemError("a real one")
+
+    monkeypatch.setattr(cli_post, "run_post", broken)
+    with pytest.raises(SystemError):
+        main(["post"])
+
+
+def test_ctrl_c_mid_job_stops_every_process_quietly(tmp_path):
+    """SIGINT to the command's group (what a terminal's Ctrl-C does) while the three
+    processes stream: exit 130, nothing on stderr, no partial output, no process left."""
+    import os
+    import signal
+    import sys
+    import time
+
+    prog = tmp_path / "long.ngc"
+    prog.write_text(_zigzag(150_000))
+    out = tmp_path / "legs.npy"
+    code = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "from postproc.cli import main; sys.exit(main(sys.argv[1:]))\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "post", str(prog), "-o", str(out), "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    part = tmp_path / "legs.npy.part"
+    deadline = time.monotonic() + 120
+    while not (part.exists() and part.stat().st_size > 0) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, "the job ended before it could be interrupted"
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err == b""
+    assert not part.exists() and not out.exists()
+    deadline = time.monotonic() + 10  # the workers are gone (multiprocessing's resource
+    while time.monotonic() < deadline:  # tracker may take a moment after the command)
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail("processes of the job outlived it")
