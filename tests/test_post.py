@@ -262,11 +262,20 @@ def _zigzag(n: int) -> str:
     return "\n".join([*lines, "M2"]) + "\n"
 
 
-def test_the_path_worker_gives_the_same_stream_over_several_buffers(paper, tmp_path):
+@pytest.mark.parametrize("start", ["fork", "spawn"])
+def test_the_path_worker_gives_the_same_stream_over_several_buffers(
+    paper, tmp_path, monkeypatch, start
+):
     """The path stage in its own process (workers=2) against the same stage inline: the
-    same samples bit for bit, the same warnings in the same order, the same report."""
+    same samples bit for bit, the same warnings in the same order, the same report;
+    with the workers forked (a single-threaded command) and spawned (anything else)."""
+    import multiprocessing as mp
+
+    from postproc import path_worker, pipeline
     from postproc.path import BUFFER
 
+    for module in (path_worker, pipeline):
+        monkeypatch.setattr(module, "worker_context", lambda: mp.get_context(start))
     prog = tmp_path / "long.ngc"
     prog.write_text(_zigzag(2 * BUFFER + 500))
     out = []
@@ -384,3 +393,22 @@ def test_ctrl_c_mid_job_stops_every_process_quietly(tmp_path):
         time.sleep(0.05)
     else:
         pytest.fail("processes of the job outlived it")
+
+
+def test_workers_fork_only_from_a_single_thread():
+    import sys
+    import threading
+
+    from postproc.processes import worker_context
+
+    code = "from postproc.processes import worker_context as w; print(w().get_start_method())"
+    alone = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert alone.stdout.strip() == "fork", alone.stderr
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert worker_context().get_start_method() == "spawn"
+    finally:
+        stop.set()
+        other.join()
