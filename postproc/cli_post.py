@@ -58,7 +58,7 @@ def register_post(sub: argparse._SubParsersAction) -> None:
         type=int,
         metavar="N",
         help="processes: 2 reads the program and checks the samples in worker processes "
-        "beside the planner (default: 2 for programs over 1 MB on a machine with two cores "
+        "beside the planner (default: 2 for programs over 256 kB on a machine with two cores "
         "or more, else 1)",
     )
     p.set_defaults(func=run_post)
@@ -125,6 +125,11 @@ def run_post(args: argparse.Namespace) -> int:
     return 0 if report["fits"] else 1
 
 
+BIG_PROGRAM = 256 << 10
+"""Bytes of G-code above which two processes beat one (measured on two cores: even at
+185 kB, 5 k CAM lines, 0.90x the wall time; at 74 kB the same)."""
+
+
 def workers_for(jobs: int | None, program: Path) -> int:
     """Process count: as asked, or 2 for big programs when there is a second core."""
     if jobs is not None:
@@ -132,7 +137,7 @@ def workers_for(jobs: int | None, program: Path) -> int:
             raise InputError("--jobs must be at least 1", "--jobs")
         return min(jobs, 2)
     try:
-        big = program.stat().st_size > 1 << 20
+        big = program.stat().st_size > BIG_PROGRAM
     except OSError:
         big = False
     return 2 if big and (os.cpu_count() or 1) >= 2 else 1
