@@ -627,7 +627,7 @@ def _as_pieces(mv: dict[str, NDArray], idx: NDArray) -> Pieces:
         p0=mv["p0"][idx],
         d=mv["d"][idx],
         arc=mv["arc"][idx],
-        coef=np.zeros((m, 6, 6)),
+        coef=mv["coef"][idx],
         line_a=line,
         line_b=line,
         feed=mv["feed"][idx],

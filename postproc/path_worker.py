@@ -3,8 +3,8 @@
 Reading the program and building its blended path is half of a job's work and
 needs nothing back from the timing stage, so with two cores it runs beside the
 planner: the worker reads the :class:`~postproc.program.Program` itself and sends
-each buffer's pieces through a pipe. A send waits until the planner takes the
-block, so the worker stays about one buffer ahead and memory stays bounded. An
+each buffer's pieces through a pipe. The worker runs at most ``AHEAD`` blocks
+ahead of the planner, so memory stays bounded. An
 error in the worker (a G-code error with its file, line and column) is raised
 again in the planner's process, at the point of the stream where it happened.
 """

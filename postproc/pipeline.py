@@ -67,8 +67,7 @@ class Options:
     parameters: dict[int, float] | None = None
     workers: int = 1
     """2 uses a second core: the path stage (reading the program, building its blended
-    path) runs in one worker process and the platform checks in another, beside the
-    planner."""
+    path) runs in one worker process and the checks in another, beside the planner."""
     fixture: Fixture = field(default_factory=Fixture)
     """Where the program's zero sits on the plate (docs/placement.md)."""
 
@@ -120,7 +119,6 @@ class Job:
         # home as a plate position (where the planner starts) and as the program sees
         # it through the fixture (where the interpreter starts)
         self.start = tuple(float(v) for v in posemap.home_position(machine))
-        self.program_start = tuple(float(v) for v in self.options.fixture.to_machine(self.start))
         self.result = Result()
         opts = self.options
         self.reading = Program(
@@ -132,6 +130,7 @@ class Job:
             parameters=opts.parameters,
             fixture=opts.fixture,
         )
+        self.program_start = self.reading.position_of(self.start)
 
     def program_moves(
         self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
@@ -147,12 +146,8 @@ class Job:
         remote = self.options.workers > 1
         checks: _Checks = _ProcessChecks(m, planner.dt) if remote else _InlineChecks(m, planner.dt)
         keep_freed_memory()
-        blas = None
         if remote:  # the path stage in a second process, beside the planner
             path = remote_path_blocks(self.reading, planner.limits, self.start, warnings.append)
-            # the leg vectors' matrix products would start BLAS threads that spin on the
-            # cores the workers need (measured: 9.8 s against 7.0 s for 300 k lines)
-            blas = threadpool_limits(1)
         else:
             moves = self.reading.placed_moves(self.start, lambda w: warnings.append(str(w)))
             path = path_blocks(moves, planner.limits, self.start)
@@ -168,8 +163,6 @@ class Job:
             raise
         finally:
             path.close()
-            if blas is not None:
-                blas.restore_original_limits()
         r = self.result
         r.spans = spans
         r.stats = stats
@@ -295,7 +288,10 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
     """Child process: the checks of the ring slots it is told about; then the results."""
     from multiprocessing import shared_memory
 
-    threadpool_limits(1)  # as in the planner's process (Job.frames)
+    # the leg vectors' products and the condition numbers' SVDs would start BLAS threads
+    # that spin on the cores the other two processes need (measured: 9.8 s against 7.0 s
+    # for 300 k lines)
+    threadpool_limits(1)
     keep_freed_memory()
     shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
     checks = _InlineChecks(m, dt)

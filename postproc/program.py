@@ -44,10 +44,13 @@ class Program:
             return parse_text(self.program, source=self.source, **kw)
         return parse_file(self.program, **kw)
 
+    def position_of(self, start: tuple[float, ...]) -> tuple[float, ...]:
+        """Where the program sees the plate position ``start``, through the fixture."""
+        return tuple(float(v) for v in self.fixture.to_machine(start))
+
     def placed_moves(
         self, start: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
     ) -> Iterator[Move]:
         """The moves on the plate, the program starting where the plate position ``start``
         puts it through the fixture."""
-        position = tuple(float(v) for v in self.fixture.to_machine(start))
-        return self.fixture.apply(self.moves(position, warn), self.source)
+        return self.fixture.apply(self.moves(self.position_of(start), warn), self.source)

@@ -525,7 +525,8 @@ def _constraints(
         x_top = 0.0
         for r in reach:
             s = sb[i] if r == 2.0 else sa[i] + 0.5 * r * delta[i]
-            if r == 0.0 and p == last_piece and s == last_s:  # where the last one ended
+            cached = r == 0.0 and p == last_piece and s == last_s  # where the last one ended
+            if cached:
                 for k in range(6):
                     dP[k], ddP[k], q1[k], q2[k] = end[0, k], end[1, k], end[2, k], end[3, k]
                     p_sum[pt, k], p_c[pt, k] = end[4, k], end[5, k]
@@ -534,7 +535,7 @@ def _constraints(
             if not watch_legs:
                 for k in range(6):
                     q1[k], q2[k] = 0.0, 0.0
-            elif not (r == 0.0 and p == last_piece and s == last_s):
+            elif not cached:
                 leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J)
                 for j in range(6):  # an axis at rest adds nothing
                     h_moving[j] = h_axis[j] if dP[j] != 0.0 or ddP[j] != 0.0 else 0.0
