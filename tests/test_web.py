@@ -506,6 +506,8 @@ def test_machines_show_their_limits_and_the_platform_at_home(page, server):
     from selenium.webdriver.support.ui import Select
 
     m = machine_mod.load("paper")
+    # the facts come from the API after the page loads: a busy machine takes a while
+    _wait(page, lambda d: "mm stroke" in _one(d, "#machine-facts").text, 30)
     facts = _one(page, "#machine-facts").text
     assert f"{m.stroke:.1f} mm stroke" in facts and f"{m.retracted:.1f} mm retracted" in facts
     toml = m.to_toml().replace('name = "paper"', 'name = "long-legs"')
