@@ -26,28 +26,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kinematics as kin
-from .kernels import angular_rows
+from .compiled import compiled
+from .kernels import leg_vector, segment_gap
 from .machine import Machine
 
 COND_ANCHOR = 32
 GAP_ANCHOR = 32
-
-
-def _tail(diffs: NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    """The last n columns of diffs (6, m), zero-padded in front (no earlier sample)."""
-    out = np.zeros((diffs.shape[0], n))
-    k = min(n, diffs.shape[1])
-    if k:
-        out[:, n - k :] = diffs[:, diffs.shape[1] - k :]
-    return out
-
-
-def _jacobians(u: NDArray, w: NDArray, idx: NDArray) -> NDArray:
-    """Homogeneous twist Jacobians (m, 6, 6) at samples idx: row i = [u_i, w_i]."""
-    J = np.empty((len(idx), 6, 6))
-    J[:, :, :3] = u[:, :, idx].transpose(2, 1, 0)
-    J[:, :, 3:] = w[:, :, idx].transpose(2, 1, 0)
-    return J
 
 
 def _ratio(sv: NDArray) -> NDArray:
@@ -64,6 +48,146 @@ def _pair(index: int) -> tuple[int, tuple[int, int]]:
 
 _PAIR_I = np.array([i for i, _ in kin.LEG_PAIRS])
 _PAIR_J = np.array([j for _, j in kin.LEG_PAIRS])
+
+
+class _Pass:
+    """What the compiled pass gives for one block of n samples: per leg (6, n) the
+    lengths, the speed, acceleration and jerk (differences of the setpoints over dt,
+    dt², dt³) and the cosines of both joint angles; per sample (n,) each sample's
+    Jacobian change and joint drift summed from its anchor.
+
+    The buffers are kept from block to block (fresh ones would cost a page fault per
+    4 kB, more than the pass itself) and viewed contiguously at each block's length.
+    """
+
+    ROWS = 6 * 6 + 2
+
+    def __init__(self) -> None:
+        self._buf = np.empty(0)
+
+    def view(self, n: int) -> None:
+        """Point the fields at the first n samples of each buffer row (grown as needed)."""
+        if self._buf.size < self.ROWS * n:
+            self._buf = np.empty(self.ROWS * n)
+        b = self._buf[: self.ROWS * n]
+        legs = b[: 36 * n].reshape(6, 6, n)
+        self.lengths, self.v, self.a, self.jerk, self.cos_base, self.cos_plate = legs
+        self.cond_delta, self.gap_delta = b[36 * n :].reshape(2, n)
+
+
+@compiled(error_model="numpy")
+def _sample_pass(
+    f,
+    plate,
+    base,
+    base_axes,
+    plate_axes,
+    inv_L,
+    inv_dt,
+    hist,
+    cond_every,
+    gap_every,
+    lengths,
+    v,
+    a,
+    jerk,
+    cos_base,
+    cos_plate,
+    cond_delta,
+    gap_delta,
+):  # pragma: no cover - compiled
+    """Every per-sample quantity of one block from its features f (12, n), into the
+    arrays of a :class:`_Pass`; ``hist`` (6, 3) carries each leg's last three lengths,
+    newest first, across blocks (NaN: no such sample, so no difference yet).
+
+    The Jacobian's rows are [u_i, w_i] with w_i = (B_i − T) × u_i / L; a sample's step
+    is the Frobenius norm of its change from the previous sample, summed from the
+    block's anchor (every ``cond_every`` samples) into ``cond_delta``; ``gap_delta`` is
+    twice the summed largest plate-joint step from the anchor (every ``gap_every``).
+    Leg by leg over the samples, so the loop vectorises.
+    """
+    n = f.shape[1]
+    step2 = np.zeros(n)  # squared Jacobian change from the previous sample
+    drift2 = np.zeros(n)  # squared largest plate-joint step from the previous sample
+    for i in range(6):
+        Px, Py, Pz = plate[i, 0], plate[i, 1], plate[i, 2]
+        Bx, By, Bz = base[i, 0], base[i, 1], base[i, 2]
+        bx, by, bz = base_axes[i, 0], base_axes[i, 1], base_axes[i, 2]
+        px, py, pz = plate_axes[i, 0], plate_axes[i, 1], plate_axes[i, 2]
+        k1, k2, k3 = inv_dt[0], inv_dt[1], inv_dt[2]
+        h1, h2, h3 = hist[i, 0], hist[i, 1], hist[i, 2]
+        p0 = p1 = p2 = p3 = p4 = p5 = p6 = p7 = p8 = 0.0  # u, w, d of the previous sample
+        for j in range(n):
+            dx, dy, dz = leg_vector(f, j, Px, Py, Pz, Bx, By, Bz)
+            q = math.sqrt(dx * dx + dy * dy + dz * dz)
+            lengths[i, j] = q
+            d1 = q - h1
+            d2 = d1 - (h1 - h2)
+            d3 = d2 - ((h1 - h2) - (h2 - h3))
+            v[i, j] = abs(d1) * k1 if h1 == h1 else 0.0
+            a[i, j] = abs(d2) * k2 if h2 == h2 else 0.0
+            jerk[i, j] = abs(d3) * k3 if h3 == h3 else 0.0
+            h3, h2, h1 = h2, h1, q
+            # joint cone cosines: u against the base axis and the plate axis carried by R
+            ux, uy, uz = dx / q, dy / q, dz / q
+            cos_base[i, j] = ux * bx + uy * by + uz * bz
+            cos_plate[i, j] = (
+                ux * (f[0, j] * px + f[1, j] * py + f[2, j] * pz)
+                + uy * (f[3, j] * px + f[4, j] * py + f[5, j] * pz)
+                + uz * (f[6, j] * px + f[7, j] * py + f[8, j] * pz)
+            )
+            # the Jacobian row's change and the plate joint's step since the last sample
+            rx, ry, rz = Bx - f[9, j], By - f[10, j], Bz - f[11, j]
+            wx = (ry * uz - rz * uy) * inv_L
+            wy = (rz * ux - rx * uz) * inv_L
+            wz = (rx * uy - ry * ux) * inv_L
+            e0, e1, e2, e3, e4, e5 = ux - p0, uy - p1, uz - p2, wx - p3, wy - p4, wz - p5
+            step2[j] += e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3 + e4 * e4 + e5 * e5
+            ex, ey, ez = dx - p6, dy - p7, dz - p8
+            drift2[j] = max(drift2[j], ex * ex + ey * ey + ez * ez)
+            p0, p1, p2, p3, p4, p5, p6, p7, p8 = ux, uy, uz, wx, wy, wz, dx, dy, dz
+        hist[i, 0], hist[i, 1], hist[i, 2] = h1, h2, h3
+    c_acc = 0.0
+    g_acc = 0.0
+    for j in range(n):
+        c_acc = 0.0 if j % cond_every == 0 else c_acc + math.sqrt(step2[j])
+        g_acc = 0.0 if j % gap_every == 0 else g_acc + math.sqrt(drift2[j])
+        cond_delta[j] = c_acc
+        gap_delta[j] = 2.0 * g_acc
+
+
+@compiled()
+def _jacobian_rows(f, idx, plate, base, inv_L, J):  # pragma: no cover - compiled
+    """Homogeneous twist Jacobians J (m, 6, 6) at samples idx: row i = [u_i, w_i]."""
+    for k in range(len(idx)):
+        j = idx[k]
+        tx, ty, tz = f[9, j], f[10, j], f[11, j]
+        for i in range(6):
+            dx, dy, dz = leg_vector(
+                f, j, plate[i, 0], plate[i, 1], plate[i, 2], base[i, 0], base[i, 1], base[i, 2]
+            )
+            q = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ux, uy, uz = dx / q, dy / q, dz / q
+            rx, ry, rz = base[i, 0] - tx, base[i, 1] - ty, base[i, 2] - tz
+            J[k, i, 0], J[k, i, 1], J[k, i, 2] = ux, uy, uz
+            J[k, i, 3] = (ry * uz - rz * uy) * inv_L
+            J[k, i, 4] = (rz * ux - rx * uz) * inv_L
+            J[k, i, 5] = (rx * uy - ry * ux) * inv_L
+
+
+@compiled()
+def _segment_rows(f, idx, plate, base, pi, pj, out):  # pragma: no cover - compiled
+    """Least distances out (m, pairs) between the leg segments of pairs (pi, pj) at idx."""
+    top = np.empty((6, 3))
+    for k in range(len(idx)):
+        j = idx[k]
+        for i in range(6):
+            dx, dy, dz = leg_vector(
+                f, j, plate[i, 0], plate[i, 1], plate[i, 2], base[i, 0], base[i, 1], base[i, 2]
+            )
+            top[i, 0], top[i, 1], top[i, 2] = base[i, 0] + dx, base[i, 1] + dy, base[i, 2] + dz
+        for p in range(len(pi)):
+            out[k, p] = segment_gap(base[pi[p]], top[pi[p]], base[pj[p]], top[pj[p]])
 
 
 @dataclass
@@ -146,9 +270,10 @@ class Checker:
         self.stats = Stats()
         self.spans: list[Span] = []
         self._open: dict[tuple, _Open] = {}
-        self._prev = np.empty((6, 0))  # the last three lengths of the previous block
+        # each leg's last three lengths, newest first (NaN: no such sample yet)
+        self._hist = np.full((6, 3), np.nan)
         self._k0 = 0  # global index of the block's first sample
-        self._B = machine.base_joints.T[:, :, None]
+        self._pass = _Pass()
         self._L = machine.characteristic_length
 
     # -- per block -----------------------------------------------------------------
@@ -159,146 +284,118 @@ class Checker:
         line: NDArray[np.int64],
         pose: NDArray[np.float64],
         feats: NDArray[np.float64],
-        d: NDArray[np.float64],
-        lengths: NDArray[np.float64],
-    ) -> None:
-        """Check one block: poses (6, n), features (12, n), legs (3, 6, n), lengths (6, n)."""
-        n = len(t)
-        self._legs(t, line, pose, lengths, n)
-        u = d / lengths[None]
-        self._angles(t, line, u, feats, n)
-        self._gaps(t, line, d, n)
-        self._platform(t, line, u, feats, n)
-        self._k0 += n
+    ) -> NDArray[np.float64]:
+        """Check one block of poses (6, n) and their features (12, n); its leg lengths (6, n).
 
-    def _legs(self, t: NDArray, line: NDArray, pose: NDArray, lengths: NDArray, n: int) -> None:
+        One compiled pass over the samples gives every per-sample quantity; masks and
+        spans are built only for a quantity the block breaks, and the condition number
+        and clearance exactly only where needed.
+        """
+        n = len(t)
+        m = self.m
+        f = np.ascontiguousarray(feats)
+        s = self._pass
+        s.view(n)
+        _sample_pass(
+            f,
+            m.plate_joints,
+            m.base_joints,
+            m.base_axes,
+            m.plate_axes,
+            1.0 / self._L,
+            np.array([1.0 / self.dt, 1.0 / self.dt**2, 1.0 / self.dt**3]),
+            self._hist,
+            COND_ANCHOR,
+            GAP_ANCHOR,
+            s.lengths,
+            s.v,
+            s.a,
+            s.jerk,
+            s.cos_base,
+            s.cos_plate,
+            s.cond_delta,
+            s.gap_delta,
+        )
+        self._legs(t, line, pose, s)
+        self._angles(t, line, s)
+        self._platform(t, line, f, s.cond_delta, n)
+        self._gaps(t, line, f, s.gap_delta, n)
+        self._k0 += n
+        return s.lengths.copy()
+
+    def _legs(self, t: NDArray, line: NDArray, pose: NDArray, s: _Pass) -> None:
         """Pose bounds; leg stroke, speed and acceleration."""
         st = self.stats
         lim = self.limits
         m = self.m
         np.minimum(st.pose_min, pose.min(axis=1), out=st.pose_min)
         np.maximum(st.pose_max, pose.max(axis=1), out=st.pose_max)
-        lo, hi = lengths.min(axis=1), lengths.max(axis=1)
+        L = s.lengths
+        lo, hi, v_hi, a_hi = L.min(axis=1), L.max(axis=1), s.v.max(axis=1), s.a.max(axis=1)
+        j_hi = s.jerk.max(axis=1)
         np.minimum(st.length_min, lo, out=st.length_min)
         np.maximum(st.length_max, hi, out=st.length_max)
-        self._check(
-            "length",
-            t,
-            line,
-            lengths < m.min_length,
-            lengths,
-            m.min_length,
-            True,
-            lo.min() < m.min_length,
-        )
-        self._check(
-            "length",
-            t,
-            line,
-            lengths > m.max_length,
-            lengths,
-            m.max_length,
-            False,
-            hi.max() > m.max_length,
-        )
-
-        hist = np.concatenate([self._prev, lengths], axis=1)
-        d1 = np.diff(hist, axis=1)
-        d2 = np.diff(d1, axis=1)  # what np.diff(hist, 2) computes, without starting over
-        v = np.abs(_tail(d1, n)) * (1.0 / self.dt)
-        a = np.abs(_tail(d2, n)) * (1.0 / self.dt**2)
-        j = np.abs(_tail(np.diff(d2, axis=1), n)) * (1.0 / self.dt**3)
-        self._prev = hist[:, -3:]
-        v_hi, a_hi = v.max(axis=1), a.max(axis=1)
         np.maximum(st.speed_max, v_hi, out=st.speed_max)
         np.maximum(st.accel_max, a_hi, out=st.accel_max)
-        np.maximum(st.jerk_max, j.max(axis=1), out=st.jerk_max)
-        self._check(
-            "speed", t, line, v > lim["speed"], v, lim["speed"], False, v_hi.max() > lim["speed"]
-        )
-        self._check(
-            "accel", t, line, a > lim["accel"], a, lim["accel"], False, a_hi.max() > lim["accel"]
-        )
+        np.maximum(st.jerk_max, j_hi, out=st.jerk_max)
+        for quantity, value, limit, low, hot in (
+            ("length", L, m.min_length, True, lo.min() < m.min_length),
+            ("length", L, m.max_length, False, hi.max() > m.max_length),
+            ("speed", s.v, lim["speed"], False, v_hi.max() > lim["speed"]),
+            ("accel", s.a, lim["accel"], False, a_hi.max() > lim["accel"]),
+        ):
+            self._check(quantity, t, line, value, limit, low, hot)
 
-    def _angles(self, t: NDArray, line: NDArray, u: NDArray, feats: NDArray, n: int) -> None:
+    def _angles(self, t: NDArray, line: NDArray, s: _Pass) -> None:
         """Joint cone angles at both ends of every leg."""
         st = self.stats
         lim = self.limits
         for name, cos, out in (
-            ("base_angle", self._base_cos(u), st.base_angle_max),
-            ("plate_angle", self._plate_cos(u, feats, n), st.plate_angle_max),
+            ("base_angle", s.cos_base, st.base_angle_max),
+            ("plate_angle", s.cos_plate, st.plate_angle_max),
         ):
             low_cos = cos.min(axis=1)
             np.maximum(out, np.degrees(np.arccos(np.clip(low_cos, -1.0, 1.0))), out=out)
-            limit_cos = np.cos(np.radians(lim[name]))
-            hot = bool(low_cos.min() < limit_cos)
+            hot = bool(low_cos.min() < np.cos(np.radians(lim[name])))
             ang = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))) if hot else cos
-            self._check(name, t, line, cos < limit_cos, ang, lim[name], False, hot)
+            self._check(name, t, line, ang, lim[name], False, hot)
 
-    def _platform(self, t: NDArray, line: NDArray, u: NDArray, feats: NDArray, n: int) -> None:
+    def _platform(self, t: NDArray, line: NDArray, f: NDArray, delta: NDArray, n: int) -> None:
         """Condition number of the Jacobian (near-singular poses)."""
-        lim = self.limits
-        w, dj = self._steps(u, feats[9:], n)
-        cond = self._condition(u, w, dj, n)
-        hot = bool(cond.max() > lim["condition"])
-        self._check(
-            "condition", t, line, cond > lim["condition"], cond, lim["condition"], False, hot
-        )
+        limit = self.limits["condition"]
+        cond = self._condition(f, delta, n)
+        self._check("condition", t, line, cond, limit, False, bool(cond.max() > limit))
 
-    def _gaps(self, t: NDArray, line: NDArray, d: NDArray, n: int) -> None:
+    def _gaps(self, t: NDArray, line: NDArray, f: NDArray, delta: NDArray, n: int) -> None:
         """Least distance between leg axes against the leg diameter."""
-        lim = self.limits
-        dg = np.diff(d, axis=2)
-        eps = np.concatenate([[0.0], np.sqrt(np.einsum("cin,cin->in", dg, dg)).max(axis=0)])
-        dist, pair = self._clearance(d, eps, n)
-        hot = bool(dist.min() < lim["clearance"])
-        self._check(
-            "clearance", t, line, dist < lim["clearance"], dist, lim["clearance"], True, hot, pair
-        )
+        limit = self.limits["clearance"]
+        dist, pair = self._clearance(f, delta, n)
+        self._check("clearance", t, line, dist, limit, True, bool(dist.min() < limit), pair)
 
-    def _base_cos(self, u: NDArray) -> NDArray:
-        """cos of each leg's angle to its base joint axis, (6, n)."""
-        axes = self.m.base_axes
-        if np.all(axes == (0.0, 0.0, 1.0)):
-            return u[2]
-        return np.einsum("cin,ic->in", u, axes)
+    def _jacobians(self, f: NDArray, idx: NDArray) -> NDArray:
+        """Homogeneous twist Jacobians (m, 6, 6) at samples idx: row i = [u_i, w_i]."""
+        m = self.m
+        J = np.empty((len(idx), 6, 6))
+        _jacobian_rows(f, idx, m.plate_joints, m.base_joints, 1.0 / self._L, J)
+        return J
 
-    def _plate_cos(self, u: NDArray, feats: NDArray, n: int) -> NDArray:
-        """cos of each leg's angle to its plate joint axis carried by R, (6, n)."""
-        axes = self.m.plate_axes
-        if np.all(axes == (0.0, 0.0, 1.0)):  # R·ẑ is R's third column: entries 2, 5, 8
-            return u[0] * feats[2] + u[1] * feats[5] + u[2] * feats[8]
-        R = feats[:9].reshape(3, 3, n)
-        return np.einsum("cin,ckn,ik->in", u, R, axes)
+    def _segments(self, f: NDArray, idx: NDArray) -> NDArray:
+        """Distances (m, 15) of all leg pairs at samples idx."""
+        m = self.m
+        out = np.empty((len(idx), len(_PAIR_I)))
+        _segment_rows(f, idx, m.plate_joints, m.base_joints, _PAIR_I, _PAIR_J, out)
+        return out
 
-    def _steps(self, u: NDArray, T: NDArray, n: int) -> tuple[NDArray, NDArray]:
-        """The Jacobians' angular rows w_i = (B_i − T) × u_i / L (3, 6, n) and the
-        Frobenius norm of each sample's Jacobian change from the previous one (n,)."""
-        w = angular_rows(self._B - T[:, None, :], u)
-        w *= 1.0 / self._L
-        du = np.diff(u.reshape(18, n), axis=1)
-        dw = np.diff(w.reshape(18, n), axis=1)
-        dj = np.sqrt(np.einsum("kn,kn->n", du, du) + np.einsum("kn,kn->n", dw, dw))
-        return w, np.concatenate([[0.0], dj])
-
-    def _since_anchor(self, step: NDArray, group: int) -> NDArray:
-        """Sum of steps from the start of each sample's group of ``group`` samples to it."""
-        c = np.cumsum(step)
-        n = len(c)
-        pad = -n % group
-        cg = np.concatenate([c, np.full(pad, c[-1])]).reshape(-1, group)
-        return (cg - cg[:, :1]).reshape(-1)[:n]
-
-    def _condition(self, u: NDArray, w: NDArray, dj: NDArray, n: int) -> NDArray[np.float64]:
+    def _condition(self, f: NDArray, delta: NDArray, n: int) -> NDArray[np.float64]:
         """Condition number per sample: exact at anchors and wherever the limit is in reach.
 
-        A sample's Jacobian differs from its anchor's by at most the summed steps
-        ``dj`` (triangle inequality), and singular values move by at most that
-        (Weyl). Elsewhere the value is 0, certified below the limit.
+        A sample's Jacobian differs from its anchor's by at most ``delta``, the summed
+        Frobenius norms of its steps since the anchor (triangle inequality), and singular
+        values move by at most that (Weyl). Elsewhere the value is 0, certified below
+        the limit.
         """
         anchors = np.arange(0, n, COND_ANCHOR)
-        sv = np.linalg.svd(_jacobians(u, w, anchors), compute_uv=False)
-        delta = self._since_anchor(dj, COND_ANCHOR)
+        sv = np.linalg.svd(self._jacobians(f, anchors), compute_uv=False)
         smax = np.repeat(sv[:, 0], COND_ANCHOR)[:n]
         smin = np.repeat(sv[:, -1], COND_ANCHOR)[:n]
         with np.errstate(divide="ignore"):
@@ -308,7 +405,7 @@ class Checker:
         need = np.flatnonzero(bound > self.limits["condition"])
         need = need[need % COND_ANCHOR != 0]
         if len(need):
-            cond[need] = _ratio(np.linalg.svd(_jacobians(u, w, need), compute_uv=False))
+            cond[need] = _ratio(np.linalg.svd(self._jacobians(f, need), compute_uv=False))
         bound[anchors] = cond[anchors]
         bound[need] = cond[need]
         st = self.stats
@@ -316,18 +413,16 @@ class Checker:
         st.condition_bound = max(st.condition_bound, float(bound.max()))
         return cond
 
-    def _clearance(self, d: NDArray, eps_step: NDArray, n: int) -> tuple[NDArray, NDArray]:
+    def _clearance(self, f: NDArray, delta: NDArray, n: int) -> tuple[NDArray, NDArray]:
         """Least leg-axis distance per sample (exact where the limit is in reach) and its pair.
 
         Between anchors every plate joint moves at most the summed largest step, and
-        a segment distance by at most twice that. Elsewhere the value is +inf,
-        certified above the limit.
+        a segment distance by at most twice that (``delta``). Elsewhere the value is
+        +inf, certified above the limit.
         """
         anchors = np.arange(0, n, GAP_ANCHOR)
-        da = self._segments(d[:, :, anchors] + self._B)
-        lower = np.repeat(da.min(axis=1), GAP_ANCHOR)[:n] - 2 * self._since_anchor(
-            eps_step, GAP_ANCHOR
-        )
+        da = self._segments(f, anchors)
+        lower = np.repeat(da.min(axis=1), GAP_ANCHOR)[:n] - delta
         dist = np.full(n, np.inf)
         pair = np.zeros(n, dtype=np.int64)
         dist[anchors] = da.min(axis=1)
@@ -335,7 +430,7 @@ class Checker:
         need = np.flatnonzero(lower < self.limits["clearance"])
         need = need[need % GAP_ANCHOR != 0]
         if len(need):
-            dn = self._segments(d[:, :, need] + self._B)
+            dn = self._segments(f, need)
             dist[need] = dn.min(axis=1)
             pair[need] = dn.argmin(axis=1)
         lower[anchors] = dist[anchors]
@@ -345,12 +440,6 @@ class Checker:
         st.clearance_bound = min(st.clearance_bound, float(lower.min()))
         return dist, pair
 
-    def _segments(self, top: NDArray) -> NDArray:
-        """Distances (m, 15) of all leg pairs for plate joints ``top`` (3, 6, m)."""
-        B = self.m.base_joints
-        g = top.transpose(2, 1, 0)
-        return kin._segment_distance(B[_PAIR_I], g[:, _PAIR_I], B[_PAIR_J], g[:, _PAIR_J])
-
     # -- spans --------------------------------------------------------------------
 
     def _check(
@@ -358,24 +447,25 @@ class Checker:
         quantity: str,
         t: NDArray,
         line: NDArray,
-        mask: NDArray,
         value: NDArray,
         limit: float,
         low: bool,
         hot: bool,
         pair: NDArray | None = None,
     ) -> None:
-        """Open, extend and close the spans of one quantity (mask, value: (k, n) or (n,)).
+        """Open, extend and close the spans of one quantity (value: (k, n) or (n,)).
 
-        ``low``: smaller is worse; ``hot``: any sample of the block violates (else the
-        call only closes spans left open by the previous block).
+        ``low``: smaller is worse (a sample violates below ``limit``, else above);
+        ``hot``: any sample of the block violates (else the call only closes spans
+        left open by the previous block).
         """
         if not hot:
             for key in [k for k in self._open if k[0] == quantity and k[2] == low]:
                 self.spans.append(self._open.pop(key).span)
             return
-        if mask.ndim == 1:
-            mask, value = mask[None], value[None]
+        if value.ndim == 1:
+            value = value[None]
+        mask = value < limit if low else value > limit
         n = mask.shape[1]
         for col in range(mask.shape[0]):
             key = (quantity, col, low)

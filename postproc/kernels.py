@@ -57,17 +57,70 @@ def rotation_entries(angles_rad: NDArray[np.float64], out: NDArray[np.float64]) 
     _rotation_rows(angles_rad, out)
 
 
+@compiled(inline="always")
+def euler_of(f0, f1, f3, f4, f6, f7, f8):  # pragma: no cover - compiled
+    """Roll, pitch, yaw (rad) of R from its row-major entries 0, 1, 3, 4, 6, 7, 8: the one
+    statement of the extraction. Pitch is in [-π/2, π/2]; at gimbal lock roll is 0."""
+    pitch = math.asin(min(1.0, max(-1.0, -f6)))
+    if math.hypot(f0, f3) < 1e-12:
+        return 0.0, pitch, math.atan2(-f1, f4)
+    return math.atan2(f7, f8), pitch, math.atan2(f3, f0)
+
+
+@compiled()
+def _euler_rows(f, out):  # pragma: no cover - compiled
+    for j in range(f.shape[1]):
+        out[0, j], out[1, j], out[2, j] = euler_of(
+            f[0, j], f[1, j], f[3, j], f[4, j], f[6, j], f[7, j], f[8, j]
+        )
+
+
 def euler_from_entries(f: NDArray[np.float64]) -> NDArray[np.float64]:
     """Roll, pitch, yaw (3, n) in radians from row-major rotation entries ``f`` (≥ 9, n)."""
     out = np.empty((3, f.shape[1]))
-    out[1] = np.arcsin(np.clip(-f[6], -1.0, 1.0))
-    locked = np.hypot(f[0], f[3]) < 1e-12
-    out[0] = np.arctan2(f[7], f[8])
-    out[2] = np.arctan2(f[3], f[0])
-    if locked.any():
-        out[0][locked] = 0.0
-        out[2][locked] = np.arctan2(-f[1][locked], f[4][locked])
+    _euler_rows(np.ascontiguousarray(f[:9]), out)
     return out
+
+
+@compiled(inline="always")
+def leg_vector(f, j, px, py, pz, bx, by, bz):  # pragma: no cover - compiled
+    """d = R·P + T − B for plate joint P and base joint B at sample j of features f (12, n)
+    (R's row-major entries, then T): the one statement of a leg's vector."""
+    return (
+        f[0, j] * px + f[1, j] * py + f[2, j] * pz + f[9, j] - bx,
+        f[3, j] * px + f[4, j] * py + f[5, j] * pz + f[10, j] - by,
+        f[6, j] * px + f[7, j] * py + f[8, j] * pz + f[11, j] - bz,
+    )
+
+
+@compiled(inline="always", error_model="numpy")
+def segment_gap(p1, q1, p2, q2):  # pragma: no cover - compiled
+    """Least distance between segments p1–q1 and p2–q2 (each a (3,) array).
+
+    The closest points are p1 + s·(q1 − p1) and p2 + t·(q2 − p2): s from the
+    unclamped infinite-line solution, clamped to [0, 1]; t follows, and where it
+    leaves [0, 1] it is clamped and s solved again (parallel segments: s = 0).
+    """
+    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
+    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
+    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    denom = a * e - b * b
+    s = min(1.0, max(0.0, (b * f - c * e) / denom)) if denom > 1e-12 * a * e else 0.0
+    t = (b * s + f) / e
+    if t < 0.0:
+        s = min(1.0, max(0.0, -c / a))
+    elif t > 1.0:
+        s = min(1.0, max(0.0, (b - c) / a))
+    t = min(1.0, max(0.0, t))
+    gx = rx + s * d1x - t * d2x
+    gy = ry + s * d1y - t * d2y
+    gz = rz + s * d1z - t * d2z
+    return math.sqrt(gx * gx + gy * gy + gz * gz)
 
 
 @compiled(inline="always")

@@ -19,7 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .compiled import compiled
-from .kernels import angular_rows, euler_rate_axes, rotation_entries
+from .kernels import (
+    angular_rows,
+    euler_rate_axes,
+    leg_vector,
+    rotation_entries,
+    segment_gap,
+)
 from .machine import Machine
 
 CHUNK = 8192
@@ -80,16 +86,6 @@ def inverse(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
-def leg_vectors(machine: Machine, features: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Leg vectors d_i = T + R·P_i − B_i as (3, 6, n) from features (12, n): R entries, T.
-
-    The structure-of-arrays core of :func:`inverse`, for callers that hold R and T
-    (the pose mapping of a fixed tool) and need more than the lengths.
-    """
-    M, b = _ik_tables(machine)
-    return (M @ features - b[:, None]).reshape(3, 6, -1)
-
-
 def leg_lengths(machine: Machine, features: NDArray[np.float64]) -> NDArray[np.float64]:
     """Leg lengths (6, n) from features (12, n) without the leg vectors: |T + R·P_i − B_i|
     in one compiled pass, sample by sample along each leg's contiguous rows."""
@@ -104,9 +100,7 @@ def _lengths_rows(plate, base, f, out):  # pragma: no cover - compiled
         px, py, pz = plate[i, 0], plate[i, 1], plate[i, 2]
         bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
         for j in range(f.shape[1]):
-            dx = f[0, j] * px + f[1, j] * py + f[2, j] * pz + f[9, j] - bx
-            dy = f[3, j] * px + f[4, j] * py + f[5, j] * pz + f[10, j] - by
-            dz = f[6, j] * px + f[7, j] * py + f[8, j] * pz + f[11, j] - bz
+            dx, dy, dz = leg_vector(f, j, px, py, pz, bx, by, bz)
             out[i, j] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
@@ -226,24 +220,18 @@ def _segment_distance(
     q2: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Least distance between segments p1-q1 and p2-q2, batched over leading axes."""
-    d1 = q1 - p1
-    d2 = q2 - p2
-    r = p1 - p2
-    a = np.einsum("...i,...i", d1, d1)
-    e = np.einsum("...i,...i", d2, d2)
-    f = np.einsum("...i,...i", d2, r)
-    c = np.einsum("...i,...i", d1, r)
-    b = np.einsum("...i,...i", d1, d2)
-    denom = a * e - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(denom > 1e-12 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
-        t = (b * s + f) / e
-        s = np.where(
-            t < 0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1, np.clip((b - c) / a, 0, 1), s)
-        )
-    t = np.clip(t, 0.0, 1.0)
-    gap = p1 + s[..., None] * d1 - (p2 + t[..., None] * d2)
-    return np.linalg.norm(gap, axis=-1)
+    arrays = np.broadcast_arrays(p1, q1, p2, q2)
+    shape = arrays[0].shape[:-1]
+    flat = [np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3) for x in arrays]
+    out = np.empty(len(flat[0]))
+    _segment_rows(*flat, out)
+    return out.reshape(shape)
+
+
+@compiled()
+def _segment_rows(p1, q1, p2, q2, out):  # pragma: no cover - compiled
+    for k in range(len(out)):
+        out[k] = segment_gap(p1[k], q1[k], p2[k], q2[k])
 
 
 def leg_distances(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:

@@ -237,12 +237,10 @@ class Job:
 
 def map_block(
     m: Machine, pos: NDArray[np.float64], with_poses: bool = True
-) -> tuple[NDArray, NDArray, NDArray, NDArray | None]:
-    """Features (12, n), leg vectors (3, 6, n), lengths (6, n) and poses (6, n) of positions."""
+) -> tuple[NDArray, NDArray, NDArray | None]:
+    """Features (12, n), leg lengths (6, n) and poses (6, n) of positions (n, 6)."""
     feats = posemap.features(m, pos)
-    d = kin.leg_vectors(m, feats)
-    lengths = kin.leg_lengths(m, feats)
-    return feats, d, lengths, posemap.poses(m, feats) if with_poses else None
+    return feats, kin.leg_lengths(m, feats), posemap.poses(m, feats) if with_poses else None
 
 
 class _Checks:
@@ -266,9 +264,9 @@ class _InlineChecks(_Checks):
         self.checker = Checker(m, dt)
 
     def take(self, t, line, pos):
-        feats, d, lengths, pose = map_block(self.m, pos)
-        self.checker.update(t, line, pose, feats, d, lengths)
-        return lengths, pose
+        feats = posemap.features(self.m, pos)
+        pose = posemap.poses(self.m, feats)
+        return self.checker.update(t, line, pose, feats), pose
 
     def finish(self):
         ck = self.checker
@@ -373,8 +371,8 @@ class _ProcessChecks(_Checks):
         except (BrokenPipeError, EOFError, OSError):
             self._failed()
         self.slot = (self.slot + 1) % _SLOTS
-        feats = posemap.features(self.m, pos)  # what the frame needs, not the leg vectors
-        return kin.leg_lengths(self.m, feats), posemap.poses(self.m, feats)
+        _, lengths, pose = map_block(self.m, pos)  # what the frame needs
+        return lengths, pose
 
     def _failed(self):
         payload = "the worker exited"

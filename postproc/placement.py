@@ -322,7 +322,7 @@ def path_samples(job: Job) -> tuple[Samples, _Carried]:
     planner = Planner(m, rate_hz=job.options.rate_hz, start=start)
     red = _Reducer()
     for block in planner.samples(carried.moves()):
-        lengths = map_block(m, block.pos, with_poses=False)[2].T
+        lengths = map_block(m, block.pos, with_poses=False)[1].T
         red.add(np.hstack([block.pos, carried.share(block.line, block.pos), lengths]))
     red.finish()
     trip = red.triplets()
@@ -363,7 +363,7 @@ class Objective:
         rows[:, 0, :6], rows[:, 1, :6], rows[:, 2, :6] = s.prev, s.here, s.next
         rows[:, :, 6:12] = s.carried[:, None, :]
         if n:
-            rows[:, 1, 12:] = map_block(self.m, s.here, with_poses=False)[2].T
+            rows[:, 1, 12:] = map_block(self.m, s.here, with_poses=False)[1].T
         core, _ = _extremes(rows, np.arange(n) * CORE_GROUPS // max(n, 1))
         self.core = Samples(core[:, 0, :6], core[:, 1, :6], core[:, 2, :6], core[:, 1, 6:12], s.dt)
 
@@ -383,7 +383,7 @@ class Objective:
         if n == 0:
             return dict.fromkeys(LIMITS, math.inf)
         pos = np.vstack([self.positions(f, s, p) for p in (s.prev, s.here, s.next)])
-        _, _, lengths, poses = map_block(m, pos)
+        _, lengths, poses = map_block(m, pos)
         lp, lh, ln = lengths[:, :n], lengths[:, n : 2 * n], lengths[:, 2 * n :]
         lim = self.limits
         out = {
@@ -409,7 +409,7 @@ class Objective:
         return out
 
     def _poses(self, f: Fixture, s: Samples) -> NDArray[np.float64]:
-        return map_block(self.m, self.positions(f, s, s.here))[3].T
+        return map_block(self.m, self.positions(f, s, s.here))[2].T
 
     def __call__(self, v: NDArray[np.float64], coarse: bool = False) -> float:
         return min(self.margins(Fixture.of(v), coarse).values())

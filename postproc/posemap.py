@@ -13,29 +13,44 @@ thus turn the workpiece about the tool tip (tool-centre-point semantics).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from .kernels import euler_from_entries, rotation_entries
+from .compiled import compiled
+from .kernels import euler_of, rotation_of
 from .machine import Machine
 from .rotation import matrix_from_rpy
 
 
 def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:
     """(12, n): the row-major entries of R and then T, for positions pos (n, 6)."""
-    n = len(pos)
-    cols = np.ascontiguousarray(pos.T)
-    f = np.empty((12, n))
-    rotation_entries(np.radians(cols[3:]), f)
-    home = machine.home[3:]
-    if np.any(home != 0.0):
-        R_home = matrix_from_rpy(home)
-        f[:9] = np.einsum("ijn,jk->ikn", f[:9].reshape(3, 3, n), R_home).reshape(9, n)
-    px, py, pz = cols[0], cols[1], cols[2]
-    tip = machine.tool_tip
-    for j in range(3):
-        np.subtract(tip[j], f[3 * j] * px + f[3 * j + 1] * py + f[3 * j + 2] * pz, out=f[9 + j])
+    f = np.empty((12, len(pos)))
+    turned = bool(np.any(machine.home[3:] != 0.0))
+    R_home = matrix_from_rpy(machine.home[3:])
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    _feature_rows(pos, turned, R_home, machine.tool_tip, f)
     return f
+
+
+@compiled()
+def _feature_rows(pos, turned, R_home, tip, f):  # pragma: no cover - compiled
+    k = math.pi / 180.0
+    for j in range(pos.shape[0]):
+        r, p, y = pos[j, 3] * k, pos[j, 4] * k, pos[j, 5] * k
+        rotation_of(
+            math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y), f, j
+        )
+        for row in range(3 if turned else 0):  # R = R_e·R_home
+            e0, e1, e2 = f[3 * row, j], f[3 * row + 1, j], f[3 * row + 2, j]
+            for c in range(3):
+                f[3 * row + c, j] = e0 * R_home[0, c] + e1 * R_home[1, c] + e2 * R_home[2, c]
+        px, py, pz = pos[j, 0], pos[j, 1], pos[j, 2]
+        for row in range(3):  # T = tip − R·p
+            f[9 + row, j] = tip[row] - (
+                f[3 * row, j] * px + f[3 * row + 1, j] * py + f[3 * row + 2, j] * pz
+            )
 
 
 def poses(machine: Machine, feats: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -44,9 +59,17 @@ def poses(machine: Machine, feats: NDArray[np.float64]) -> NDArray[np.float64]:
     Pitch is in [-90, 90]; at ±90 (gimbal lock) roll is 0 and yaw carries the turn.
     """
     out = np.empty((6, feats.shape[1]))
-    out[:3] = feats[9:]
-    out[3:] = np.degrees(euler_from_entries(feats))
+    _pose_rows(np.ascontiguousarray(feats), out)
     return out
+
+
+@compiled()
+def _pose_rows(f, out):  # pragma: no cover - compiled
+    k = 180.0 / math.pi
+    for j in range(f.shape[1]):
+        roll, pitch, yaw = euler_of(f[0, j], f[1, j], f[3, j], f[4, j], f[6, j], f[7, j], f[8, j])
+        out[0, j], out[1, j], out[2, j] = f[9, j], f[10, j], f[11, j]
+        out[3, j], out[4, j], out[5, j] = roll * k, pitch * k, yaw * k
 
 
 def home_position(machine: Machine) -> NDArray[np.float64]:

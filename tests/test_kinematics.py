@@ -263,7 +263,7 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
         )
         leg_rates(P[k], dP[k], ddP[k], *args, out1, out2, jac[k])
         q1[:, k], q2[:, k] = out1, out2
-    legs = [map_block(paper, path(s + k * h))[2] for k in (-1, 0, 1)]
+    legs = [map_block(paper, path(s + k * h))[1] for k in (-1, 0, 1)]
     np.testing.assert_allclose(q1, (legs[2] - legs[0]) / (2 * h), atol=1e-6)
     np.testing.assert_allclose(q2, (legs[2] - 2 * legs[1] + legs[0]) / h**2, atol=2e-4)
     assert np.abs(q2).max() > 1e-3  # the case is not trivially flat
@@ -271,13 +271,13 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
     for j in range(6):
         e = np.zeros(6)
         e[j] = h
-        fd = (map_block(paper, P + e)[2] - map_block(paper, P - e)[2]) / (2 * h)
+        fd = (map_block(paper, P + e)[1] - map_block(paper, P - e)[1]) / (2 * h)
         np.testing.assert_allclose(jac[:, :, j].T, fd, atol=1e-6)
 
 
 def test_leg_lengths_from_features_match_the_inverse(paper):
     """The compiled lengths from [R entries, T] against the closed-form inverse of the same
-    poses, and against |leg_vectors|."""
+    poses."""
     from postproc.rotation import matrix_from_rpy
 
     rng = np.random.default_rng(7)
@@ -289,5 +289,3 @@ def test_leg_lengths_from_features_match_the_inverse(paper):
     )
     lengths = kin.leg_lengths(paper, feats)
     np.testing.assert_allclose(lengths.T, kin.inverse(paper, poses), atol=1e-9)
-    d = kin.leg_vectors(paper, feats)
-    np.testing.assert_allclose(lengths, np.sqrt((d * d).sum(axis=0)), atol=1e-9)

@@ -35,7 +35,7 @@ def test_leg_bound_circle_with_a_tilt_takes_toppras_time():
     planner = Planner(m, start=start)
     prog = "G17 G3 X20 Y0 I-20 J0 A15 F3000\n"
     pos = np.concatenate([b.pos for b in planner.samples(parse_text(prog, position=start))])
-    lengths = map_block(m, pos)[2].T
+    lengths = map_block(m, pos)[1].T
     assert np.abs(np.diff(lengths, axis=0)).max() / planner.dt <= v_leg
     assert np.abs(np.diff(lengths, 2, axis=0)).max() / planner.dt**2 <= a_leg
 
@@ -43,7 +43,7 @@ def test_leg_bound_circle_with_a_tilt_takes_toppras_time():
     helix = np.column_stack([20 * np.cos(th), 20 * np.sin(th), np.full_like(th, 50.0)])
     path_pts = np.column_stack([helix, 15 * th / (2 * np.pi), 0 * th, 0 * th])
     ss = 20 * th
-    path = ta.SplineInterpolator(ss, map_block(m, path_pts)[2].T)
+    path = ta.SplineInterpolator(ss, map_block(m, path_pts)[1].T)
     limits = [
         constraint.JointVelocityConstraint(np.array([[-v_leg, v_leg]] * 6)),
         constraint.JointAccelerationConstraint(np.array([[-a_leg, a_leg]] * 6)),

@@ -1,5 +1,6 @@
 """The post-processing pipeline and ``hexapod post``, end to end."""
 
+import itertools
 import json
 import math
 import subprocess
@@ -92,8 +93,45 @@ def test_checker_extremes_match_brute_force(paper):
     base, plate = kin.joint_angles(paper, f["pose"])
     assert [g["base_angle_max"] for g in r["legs"]] == pytest.approx(base.max(axis=0).tolist())
     assert [g["plate_angle_max"] for g in r["legs"]] == pytest.approx(plate.max(axis=0).tolist())
-    speed = np.abs(np.diff(f["lengths"], axis=0)) / job.dt
-    assert [g["speed_max"] for g in r["legs"]] == pytest.approx(speed.max(axis=0).tolist())
+    for k, name in ((1, "speed_max"), (2, "accel_max"), (3, "jerk_max")):
+        diffs = np.abs(np.diff(f["lengths"], k, axis=0)) / job.dt**k
+        assert [g[name] for g in r["legs"]] == pytest.approx(diffs.max(axis=0).tolist())
+
+
+def test_checks_carry_their_state_across_blocks(paper):
+    """The same samples checked as one block and cut into uneven blocks, on legs checked
+    against half the speed and acceleration they reach: the same spans (cuts fall inside
+    violating runs) and leg extremes, since differences reach back into the previous
+    block; both runs' condition and clearance figures bracket the exact ones."""
+    from postproc.pipeline import _InlineChecks
+
+    prog = "G0 X-30 Y-20 Z40\nG1 A8 B-6 X30 Y25 Z60 F2000\nG1 Z160\nG3 X-30 Y25 I-30 J0\nM2\n"
+    _, f = run_job(paper, prog)
+    n = len(f["t"])
+    speed = np.abs(np.diff(f["lengths"], axis=0)).max(axis=1) / 0.004
+    accel = np.abs(np.diff(f["lengths"], 2, axis=0)).max(axis=1) / 0.004**2
+    strict = custom_machine(max_speed_mm_s=speed.max() / 2, max_accel_mm_s2=accel.max() / 2)
+    fast = np.flatnonzero(speed > speed.max() / 2)
+    inside = [int(k) + 1 for k in fast[:: max(1, len(fast) // 6)]]  # samples on a fast run
+    runs = []
+    for cuts in ([0, n], sorted({0, 1, 2, 5, *inside, n - 3, n})):
+        checks = _InlineChecks(strict, 0.004)
+        lengths = [
+            checks.take(f["t"][a:b], f["line"][a:b], f["pos"][a:b])[0]
+            for a, b in itertools.pairwise(cuts)
+        ]
+        np.testing.assert_array_equal(np.concatenate(lengths, axis=1).T, f["lengths"])
+        runs.append(checks.finish())
+    (spans1, st1, _), (spans2, st2, _) = runs
+    assert {"speed", "accel", "length"} <= {s.quantity for s in spans1}
+    assert [s.as_dict() for s in spans1] == [s.as_dict() for s in spans2]
+    for name in ("length_min", "length_max", "speed_max", "accel_max", "jerk_max"):
+        np.testing.assert_array_equal(getattr(st1, name), getattr(st2, name))
+    cond = kin.condition(paper, f["pose"]).max()
+    dist = kin.leg_distances(paper, f["pose"]).min()
+    for st in (st1, st2):
+        assert st.condition_max <= cond * (1 + 1e-12) <= st.condition_bound * (1 + 2e-12)
+        assert st.clearance_bound <= dist * (1 + 1e-12) <= st.clearance_min * (1 + 2e-12)
 
 
 def test_condition_and_clearance_spans_are_exact(paper):

@@ -112,7 +112,7 @@ def test_same_duration_and_bounded_differences_at_every_rate(m, text):
     for rate in (250, 4000):
         planner, _, pos, _ = sample(m, text, start=home, rate_hz=rate)
         durations.append((planner.duration, planner.dt))
-        lengths = map_block(m, pos)[2]
+        lengths = map_block(m, pos)[1]
         v = np.abs(np.diff(lengths, axis=1)) / planner.dt
         a = np.abs(np.diff(lengths, 2, axis=1)) / planner.dt**2
         assert v.max() <= m.spec.legs.max_speed_mm_s
