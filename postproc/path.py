@@ -74,6 +74,21 @@ class MoveRows:
     def __len__(self) -> int:
         return len(self.kind)
 
+    def last(self) -> MoveRows:
+        """The last row alone, as the first row of a new buffer."""
+        n = len(self.kind)
+        rows = MoveRows(tuple(self.end[6 * n - 12 : 6 * n - 6]) if n > 1 else self.start)
+        rows.kind.append(self.kind[-1])
+        rows.end.extend(self.end[-6:])
+        rows.line.append(self.line[-1])
+        rows.speed.append(self.speed[-1])
+        rows.path.append(self.path[-1])
+        rows.hold.append(self.hold[-1])
+        if self.arc_rows and self.arc_rows[-1] == n - 1:
+            rows.arc_rows.append(0)
+            rows.arc.append(self.arc[-1])
+        return rows
+
 
 def path_blocks(
     moves: Iterable[Move], limits, start: tuple[float, ...], buffer: int = BUFFER
@@ -127,7 +142,7 @@ def path_blocks(
             continue
         if len(rows.kind) >= buffer:
             yield builder.feed(rows, final=False), False
-            rows = MoveRows(here)
+            rows = builder.held or MoveRows(here)
     yield builder.feed(rows, final=True), True
 
 
@@ -170,11 +185,14 @@ class Pieces:
         return len(self.kind)
 
     def __reduce__(self):
-        """Pickled compactly, for the path worker's pipe: the quintic coefficients of the
-        blends only (every other piece's are zero), half the bytes of a CAM program."""
-        blend = self.kind == KIND_BLEND
-        rest = {f.name: getattr(self, f.name) for f in fields(Pieces) if f.name != "coef"}
-        return _unpickle_pieces, (rest, blend, self.coef[blend])
+        """Pickled compactly, for the path worker's pipe: each piece's rows of ``coef``,
+        ``arc``, ``p0`` and ``d`` only where its kind uses them (blends: the quintic;
+        lines, arcs and holds: p0 and d; arcs: their parameters); the rest are zero by
+        construction. A CAM program's pieces cross in about half the bytes."""
+        blend, arc = self.kind == KIND_BLEND, self.kind == KIND_ARC
+        rest = {f.name: getattr(self, f.name) for f in fields(Pieces) if f.name not in _SPARSE}
+        own = ~blend
+        return _unpickle_pieces, (rest, self.coef[blend], self.arc[arc], self.p0[own], self.d[own])
 
     def take(self, idx: NDArray[np.int64] | slice) -> Pieces:
         """The pieces at ``idx`` (copies)."""
@@ -188,10 +206,21 @@ class Pieces:
         )
 
 
-def _unpickle_pieces(rest: dict, blend: NDArray[np.bool_], coef: NDArray) -> Pieces:
-    full = np.zeros((len(blend), 6, 6))
-    full[blend] = coef
-    return Pieces(coef=full, **rest)
+_SPARSE = ("coef", "arc", "p0", "d")
+"""The fields :meth:`Pieces.__reduce__` sends for the pieces whose kind uses them only."""
+
+
+def _unpickle_pieces(rest: dict, coef: NDArray, arc: NDArray, p0: NDArray, d: NDArray) -> Pieces:
+    kind = rest["kind"]
+    n = len(kind)
+    blend, is_arc = kind == KIND_BLEND, kind == KIND_ARC
+    full = {"coef": np.zeros((n, 6, 6)), "arc": np.zeros((n, 7))}
+    full["p0"], full["d"] = np.zeros((n, 6)), np.zeros((n, 6))
+    full["coef"][blend] = coef
+    full["arc"][is_arc] = arc
+    full["p0"][~blend] = p0
+    full["d"][~blend] = d
+    return Pieces(**full, **rest)
 
 
 def evaluate(
@@ -340,28 +369,24 @@ class PathBuilder:
     """Canonical-move rows in, path pieces out, buffer by buffer.
 
     The last motion of a buffer is held back until the next buffer shows the corner
-    at its end. ``limits`` supplies the feeds and the weighting; ``modes`` is the
-    planner's list of path-control modes (indexed by ``MoveRows.path``).
+    at its end: :attr:`held` is that move's row, to start the next buffer's rows with.
+    ``limits`` supplies the feeds and the weighting; ``modes`` is the planner's list
+    of path-control modes (indexed by ``MoveRows.path``).
     """
 
     def __init__(self, limits, modes: dict[PathControl, int]) -> None:
         self.lim = limits
         self.modes = modes
         self.weight = np.array([1.0, 1.0, 1.0] + [limits.rot_scale] * 3)
-        self.carry: dict[str, NDArray] | None = None
+        self.held: MoveRows | None = None
         self.carry_trim = 0.0
 
     def feed(self, rows: MoveRows, final: bool) -> Pieces | None:
-        """Pieces for the rows (with the held-back move in front); None when nothing is ready."""
-        mv = self._moves(rows) if len(rows) else None
-        if self.carry is not None:
-            mv = (
-                self.carry
-                if mv is None
-                else {k: np.concatenate([self.carry[k], mv[k]]) for k in mv}
-            )
-        if mv is None:
+        """Pieces for the rows (the held-back move, if any, first); None when nothing is
+        ready."""
+        if not len(rows):
             return None
+        mv = self._moves(rows)
         n = len(mv["kind"])
         trim_in = np.zeros(n)
         trim_in[0] = self.carry_trim
@@ -377,7 +402,7 @@ class PathBuilder:
         keep = n if final else n - 1
         if not final and mv["kind"][-1] == KIND_HOLD:
             keep = n  # a hold has no corner to wait for
-        self.carry = None if keep == n else {k: v[keep:] for k, v in mv.items()}
+        self.held = None if keep == n else rows.last()
         self.carry_trim = float(trim_in[keep]) if keep < n else 0.0
         if final:
             stop[-1] = True
