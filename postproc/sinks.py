@@ -105,7 +105,7 @@ class NpySink(Sink):
         rec["line"] = line
         for i, c in enumerate(self.columns):
             rec[c] = values[:, i]
-        self.f.write(rec.tobytes())
+        self.f.write(memoryview(rec).cast("B"))  # the records' own bytes, not a copy
         self.rows += len(t)
 
     def _finish(self) -> None:
