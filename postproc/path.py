@@ -199,6 +199,20 @@ class Pieces:
         return Pieces(**{f.name: np.array(getattr(self, f.name)[idx]) for f in fields(Pieces)})
 
     @staticmethod
+    def placed(parts: list[Pieces], at: list[NDArray[np.int64]]) -> Pieces:
+        """One run of pieces with part k's pieces at positions at[k] (together a
+        permutation of the whole run)."""
+        total = sum(len(p) for p in parts)
+        out = {}
+        for f in fields(Pieces):
+            first = getattr(parts[0], f.name)
+            full = np.empty((total, *first.shape[1:]), dtype=first.dtype)
+            for p, where in zip(parts, at, strict=True):
+                full[where] = getattr(p, f.name)
+            out[f.name] = full
+        return Pieces(**out)
+
+    @staticmethod
     def concat(parts: list[Pieces]) -> Pieces:
         """One run of pieces from several, in order."""
         return Pieces(
@@ -338,11 +352,18 @@ def _to_polyline(pt, prog, c, w):  # pragma: no cover - compiled
 
 @compiled()
 def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover - compiled
-    """Largest weighted distance from each blend to the programmed path it replaces.
+    """Largest weighted distance from each blend to the programmed path it replaces
+    (an upper bound: what the tolerance is checked against).
 
     ``prog1``/``prog2`` (m, k, 6) are points along the two replaced portions; the
     distance to a portion is bounded above by the distance to the polyline through
-    them plus ``sag`` (how far the portion can bulge from that polyline).
+    them plus ``sag`` (how far the portion can bulge from that polyline). A point of
+    the blend's first half is measured to the first portion, of its second half to
+    the second, the middle one to both: the distance to either portion bounds the
+    distance to the path, and each half runs beside its own portion, so this costs
+    half the work of taking the nearer of the two at every point. (On 100 k corners
+    of a CAM program it gave the same bound at all but 2 of 103 k checks, 3 % higher
+    there: a blend at most that much shorter.)
     """
     m = coef.shape[0]
     out = np.zeros(m)
@@ -356,9 +377,15 @@ def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover 
                 for j in range(4, -1, -1):
                     acc = acc * u + coef[c, j, a]
                 pt[a] = acc * w[a]
-            best = min(
-                _to_polyline(pt, prog1, c, w) + sag1[c], _to_polyline(pt, prog2, c, w) + sag2[c]
-            )
+            if 2 * k < samples - 1:
+                best = _to_polyline(pt, prog1, c, w) + sag1[c]
+            elif 2 * k > samples - 1:
+                best = _to_polyline(pt, prog2, c, w) + sag2[c]
+            else:
+                best = min(
+                    _to_polyline(pt, prog1, c, w) + sag1[c],
+                    _to_polyline(pt, prog2, c, w) + sag2[c],
+                )
             if best > worst:
                 worst = best
         out[c] = worst
@@ -516,8 +543,8 @@ class PathBuilder:
         i1 = i0 + 1
         moving = (kind[i0] != KIND_HOLD) & (kind[i1] != KIND_HOLD) & (L[i0] > 0) & (L[i1] > 0)
         w = self.weight
-        _, t_out, _ = self._ends(mv, i0, L[i0])
-        _, t_in, _ = self._ends(mv, i1, np.zeros(len(i1)))
+        _, t_out = self._ends(mv, i0, L[i0], 1)
+        _, t_in = self._ends(mv, i1, np.zeros(len(i1)), 1)
         wo, wi = t_out * w, t_in * w
         cos = np.einsum("ij,ij->i", wo, wi) / np.maximum(
             np.linalg.norm(wo, axis=1) * np.linalg.norm(wi, axis=1), 1e-300
@@ -599,55 +626,60 @@ class PathBuilder:
         return sag
 
     def _assemble(self, mv, keep, trim_in, trim_out, stop, blend) -> Pieces:
-        """Trimmed moves and blends interleaved in path order."""
-        idx = np.arange(keep)
-        own = _as_pieces(mv, idx)
-        own.s0 = trim_in[:keep].copy()
-        own.s1 = mv["length"][:keep] - trim_out[:keep]
-        own.stop = stop[:keep].copy()
-        order = [np.arange(keep) * 2.0]
-        parts = [own]
+        """Trimmed moves and blends interleaved in path order (each blend right after the
+        move it leaves), leaving out pieces with nothing to do; one copy of each field."""
+        s0 = trim_in[:keep]
+        s1 = mv["length"][:keep] - trim_out[:keep]
+        stop = stop[:keep]
+        own = np.flatnonzero((mv["kind"][:keep] == KIND_HOLD) | (s1 - s0 > 1e-12) | stop)
+        parts = [_as_pieces(mv, own, s0[own], s1[own], stop[own])]
+        c = np.empty(0, dtype=np.int64)
         if blend is not None:
             c, dd, coef, turn = blend
-            sel = c < keep
-            c, dd, coef, turn = c[sel], dd[sel], coef[sel], turn[sel]
-            m = len(c)
             lam = 2 * BLEND_TENSION * dd
-            nb = Pieces(
-                kind=np.full(m, KIND_BLEND),
-                s0=np.zeros(m),
-                s1=lam,
-                length=lam,
-                p0=np.zeros((m, 6)),
-                d=np.zeros((m, 6)),
-                arc=np.zeros((m, 7)),
-                coef=coef,
-                line_a=mv["line"][c],
-                line_b=mv["line"][c + 1],
-                feed=np.minimum(mv["feed"][c], mv["feed"][c + 1]),
-                feed_rot=np.minimum(mv["feed_rot"][c], mv["feed_rot"][c + 1]),
-                programmed=np.column_stack([mv["programmed"][c], mv["programmed"][c + 1]]),
-                turn=turn,
-                hold=np.zeros(m),
-                stop=np.zeros(m, dtype=bool),
-                done=np.zeros(m, dtype=np.int64),
+            sel = (c < keep) & (lam > 1e-12)
+            c, lam, coef, turn = c[sel], lam[sel], coef[sel], turn[sel]
+            m = len(c)
+            parts.append(
+                Pieces(
+                    kind=np.full(m, KIND_BLEND),
+                    s0=np.zeros(m),
+                    s1=lam,
+                    length=lam,
+                    p0=np.zeros((m, 6)),
+                    d=np.zeros((m, 6)),
+                    arc=np.zeros((m, 7)),
+                    coef=coef,
+                    line_a=mv["line"][c],
+                    line_b=mv["line"][c + 1],
+                    feed=np.minimum(mv["feed"][c], mv["feed"][c + 1]),
+                    feed_rot=np.minimum(mv["feed_rot"][c], mv["feed_rot"][c + 1]),
+                    programmed=np.column_stack([mv["programmed"][c], mv["programmed"][c + 1]]),
+                    turn=turn,
+                    hold=np.zeros(m),
+                    stop=np.zeros(m, dtype=bool),
+                    done=np.zeros(m, dtype=np.int64),
+                )
             )
-            parts.append(nb)
-            order.append(c * 2.0 + 1.0)
-        pc = Pieces.concat(parts)
-        pc = pc.take(np.argsort(np.concatenate(order), kind="stable"))
-        empty = (pc.kind != KIND_HOLD) & (pc.s1 - pc.s0 <= 1e-12) & ~pc.stop
-        return pc.take(np.flatnonzero(~empty)) if empty.any() else pc
+        if len(c) == 0:
+            return parts[0]
+        # move i goes after the kept moves and blends before it; the blend at corner c
+        # after the kept moves up to c and the blends before it
+        at_own = np.arange(len(own)) + np.searchsorted(c, own, side="left")
+        at_blend = np.searchsorted(own, c, side="right") + np.arange(len(c))
+        return Pieces.placed(parts, [at_own, at_blend])
 
 
-def _as_pieces(mv: dict[str, NDArray], idx: NDArray) -> Pieces:
-    """Untrimmed pieces for the moves at idx."""
+def _as_pieces(
+    mv: dict[str, NDArray], idx: NDArray, s0: NDArray, s1: NDArray, stop: NDArray
+) -> Pieces:
+    """The moves at idx as pieces used over [s0, s1], ``stop`` where they must end at rest."""
     m = len(idx)
     line = mv["line"][idx]
     return Pieces(
         kind=mv["kind"][idx],
-        s0=np.zeros(m),
-        s1=mv["length"][idx].copy(),
+        s0=s0,
+        s1=s1,
         length=mv["length"][idx],
         p0=mv["p0"][idx],
         d=mv["d"][idx],
@@ -660,6 +692,6 @@ def _as_pieces(mv: dict[str, NDArray], idx: NDArray) -> Pieces:
         programmed=np.repeat(mv["programmed"][idx, None], 2, axis=1),
         turn=np.abs(mv["arc"][idx, 6]),
         hold=mv["hold"][idx],
-        stop=np.zeros(m, dtype=bool),
+        stop=stop,
         done=np.zeros(m, dtype=np.int64),
     )
