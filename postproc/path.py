@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, fields
+from functools import cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -392,6 +393,43 @@ def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover 
     return out
 
 
+GAIN_POINTS = 4097
+"""Turns at which the line-line blend's gain is tabulated, from 0 to the reversal."""
+GAIN_MARGIN = 1e-6
+"""Relative margin on the interpolated gain: on a grid sixteen times finer the gain
+exceeds the linear interpolation by 1e-7 at most (it is concave in the turn)."""
+
+
+@cache
+def _gain_table() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """GAIN_POINTS turns from 0 to the largest that blends (rad), and the deviation of
+    the line-line blend of unit trim at each, measured as every blend is
+    (:func:`_deviation`)."""
+    top = math.acos(REVERSAL)
+    th = np.linspace(0.0, top, GAIN_POINTS)
+    n = len(th)
+    t1, t2, zero = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
+    t1[:, 0] = 1.0
+    t2[:, 0], t2[:, 1] = np.cos(th), np.sin(th)
+    coef = quintic(-t1, t1, zero, t2, t2, zero, np.full(n, 2 * BLEND_TENSION))
+    prog1 = np.ascontiguousarray(np.stack([-t1, zero], axis=1))
+    prog2 = np.ascontiguousarray(np.stack([zero, t2], axis=1))
+    none = np.zeros(n)
+    gain = _deviation(coef, np.ones(6), prog1, prog2, none, none, BLEND_SAMPLES[0])
+    return th, gain
+
+
+def line_blend_gain(cos: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Deviation per mm of trim of the blend between two lines whose tangents (in the
+    weighted metric) have cosine ``cos``: the tabulated gain interpolated at the turn,
+    with GAIN_MARGIN. The blend lies in the plane of the two tangents and scales with
+    the trim about the corner, so its deviation is the trim times a function of the
+    turn alone, tabulated once per process."""
+    turns, gain = _gain_table()
+    th = np.arccos(np.clip(cos, -1.0, 1.0))
+    return np.interp(th, turns, gain) * (1.0 + GAIN_MARGIN)
+
+
 class PathBuilder:
     """Canonical-move rows in, path pieces out, buffer by buffer.
 
@@ -564,12 +602,13 @@ class PathBuilder:
         target = tol[c] * TOLERANCE_SAFETY
         ok = np.zeros(len(c), dtype=bool)
         coef = np.zeros((len(c), 6, 6))
-        # a line-line blend is the same curve at every scale about its corner, so its
-        # deviation is proportional to d: one measurement sets d exactly
+        # a line-line blend is the same curve at every scale about its corner, its shape
+        # set by the turn alone: its deviation is d times the turn's gain
         straight = np.flatnonzero((kind[c] == KIND_LINE) & (kind[c + 1] == KIND_LINE))
         if len(straight):
-            dev, _ = self._blend_deviation(mv, c[straight], dd[straight], 2)
-            dd[straight] *= np.minimum(1.0, target[straight] / np.maximum(dev, 1e-300) * (1 - 1e-9))
+            gain = line_blend_gain(cos[c[straight]])
+            limit = target[straight] / np.maximum(gain, 1e-300) * (1 - 1e-9)
+            dd[straight] = np.minimum(dd[straight], limit)
             coef[straight] = self._blend(mv, c[straight], dd[straight])
             ok[straight] = True
         for _ in range(12):  # with arcs the deviation is nearly proportional: verify each step

@@ -202,3 +202,35 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
             assert np.all(np.abs(q2 - J @ ddP) <= v**2 / m.min_length + 1e-12)
             checked += 1
     assert checked > 20
+
+
+def test_line_blend_gain_is_the_measured_deviation_per_trim(m):
+    """The tabulated gain of a line-line blend against the deviation measured on the
+    blend itself, on random corners in all six axes (rotary ones weighted): the same
+    within the table's margin, never below, whatever the trim."""
+    from postproc.path import GAIN_MARGIN, MoveRows, PathBuilder, line_blend_gain
+    from postproc.trajectory import Limits
+
+    lim = Limits.of(m)
+    builder = PathBuilder(lim, {})
+    w = builder.weight
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        a, b, c = (rng.normal(0, 5, 6) for _ in range(3))
+        rows = MoveRows(tuple(a))
+        for end in (b, c):
+            rows.kind.append(0)
+            rows.end.extend(end.tolist())
+            rows.line.append(1)
+            rows.speed.append(10.0)
+            rows.path.append(0)
+            rows.hold.append(0.0)
+        mv = builder._moves(rows)
+        t1, t2 = (b - a) * w, (c - b) * w
+        cos = t1 @ t2 / np.linalg.norm(t1) / np.linalg.norm(t2)
+        if cos <= -0.9995:
+            continue
+        d = rng.uniform(0.01, 0.5) * min(mv["length"])
+        dev, _ = builder._blend_deviation(mv, np.array([0]), np.array([d]), 2)
+        bound = line_blend_gain(np.array([cos]))[0] * d
+        assert dev[0] * (1 - 1e-9) <= bound <= dev[0] * (1 + 2 * GAIN_MARGIN) + 1e-15
