@@ -188,12 +188,14 @@ class Pieces:
     def __reduce__(self):
         """Pickled compactly, for the path worker's pipe: each piece's rows of ``coef``,
         ``arc``, ``p0`` and ``d`` only where its kind uses them (blends: the quintic;
-        lines, arcs and holds: p0 and d; arcs: their parameters); the rest are zero by
-        construction. A CAM program's pieces cross in about half the bytes."""
+        lines, arcs and holds: p0 and d; arcs: their parameters), and of those only the
+        axes that are not zero throughout (a, b, c in a 3-axis program); the rest are
+        zero by construction. A CAM program's pieces cross in about 40 % of the bytes."""
         blend, arc = self.kind == KIND_BLEND, self.kind == KIND_ARC
         rest = {f.name: getattr(self, f.name) for f in fields(Pieces) if f.name not in _SPARSE}
         own = ~blend
-        return _unpickle_pieces, (rest, self.coef[blend], self.arc[arc], self.p0[own], self.d[own])
+        packed = [_axes(self.coef[blend]), _axes(self.p0[own]), _axes(self.d[own])]
+        return _unpickle_pieces, (rest, self.arc[arc], *packed)
 
     def take(self, idx: NDArray[np.int64] | slice) -> Pieces:
         """The pieces at ``idx`` (copies)."""
@@ -225,17 +227,38 @@ _SPARSE = ("coef", "arc", "p0", "d")
 """The fields :meth:`Pieces.__reduce__` sends for the pieces whose kind uses them only."""
 
 
-def _unpickle_pieces(rest: dict, coef: NDArray, arc: NDArray, p0: NDArray, d: NDArray) -> Pieces:
+def _axes(x: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The axes (last index) of x that are not zero everywhere, and x on those only."""
+    keep = np.flatnonzero(np.any(x.reshape(-1, 6) != 0.0, axis=0))
+    return keep, x[..., keep]
+
+
+def _full(shape: tuple[int, ...], rows: NDArray[np.bool_], packed: tuple) -> NDArray:
+    """Zeros of ``shape`` with :func:`_axes`' packed values put back at ``rows``."""
+    keep, values = packed
+    out = np.zeros(shape)
+    if len(keep) == 6:
+        out[rows] = values
+    elif len(keep):
+        part = np.zeros((*values.shape[:-1], 6))
+        part[..., keep] = values
+        out[rows] = part
+    return out
+
+
+def _unpickle_pieces(rest: dict, arc: NDArray, coef: tuple, p0: tuple, d: tuple) -> Pieces:
     kind = rest["kind"]
     n = len(kind)
     blend, is_arc = kind == KIND_BLEND, kind == KIND_ARC
-    full = {"coef": np.zeros((n, 6, 6)), "arc": np.zeros((n, 7))}
-    full["p0"], full["d"] = np.zeros((n, 6)), np.zeros((n, 6))
-    full["coef"][blend] = coef
-    full["arc"][is_arc] = arc
-    full["p0"][~blend] = p0
-    full["d"][~blend] = d
-    return Pieces(**full, **rest)
+    arcs = np.zeros((n, 7))
+    arcs[is_arc] = arc
+    return Pieces(
+        coef=_full((n, 6, 6), blend, coef),
+        arc=arcs,
+        p0=_full((n, 6), ~blend, p0),
+        d=_full((n, 6), ~blend, d),
+        **rest,
+    )
 
 
 def evaluate(
