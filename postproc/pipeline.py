@@ -286,9 +286,9 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
     """Child process: the checks of the ring slots it is told about; then the results."""
     from multiprocessing import shared_memory
 
-    # the leg vectors' products and the condition numbers' SVDs would start BLAS threads
-    # that spin on the cores the other two processes need (measured: 9.8 s against 7.0 s
-    # for 300 k lines)
+    # LAPACK's SVDs at the condition anchors could start BLAS threads that spin on the
+    # cores the other two processes need (with the earlier numpy checks: 9.8 s against
+    # 7.0 s for 300 k lines)
     threadpool_limits(1)
     keep_freed_memory()
     shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
