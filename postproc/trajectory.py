@@ -427,24 +427,39 @@ def _spacing(lim: Limits, pc: Pieces) -> tuple[NDArray, NDArray, NDArray, NDArra
     ng = ng.astype(np.int64)
     nm = nm.astype(np.int64)
     count = 2 * ng + nm
-    piece = np.repeat(np.arange(len(pc)), count)
-    first = np.concatenate([[0], np.cumsum(count)[:-1]])
-    j = np.arange(len(piece)) - np.repeat(first, count)
-    g_p, m_p = ng[piece], nm[piece]
-    mid = (span - 2 * G)[piece] / m_p
-    size = np.where(
-        j < g_p,
-        h0[piece] * GROWTH ** np.minimum(j, g_p),
-        np.where(j >= g_p + m_p, h0[piece] * GROWTH ** np.maximum(count[piece] - 1 - j, 0), mid),
-    )
-    ends = np.cumsum(size)
-    base = np.repeat(ends[first] - size[first], count)
-    sa = pc.s0[piece] + (ends - size - base)
-    sb = np.where(j + 1 == count[piece], pc.s1[piece], pc.s0[piece] + (ends - base))
-    if pc.done.any():
-        todo = j >= pc.done[piece]
-        piece, j, sa, sb = piece[todo], j[todo], sa[todo], sb[todo]
-    return piece, j, sa, sb
+    total = int(count.sum())
+    piece = np.empty(total, dtype=np.int64)
+    j = np.empty(total, dtype=np.int64)
+    sa, sb = np.empty(total), np.empty(total)
+    kept = _intervals(pc.s0, pc.s1, span, h0, G, ng, nm, pc.done, piece, j, sa, sb)
+    return piece[:kept], j[:kept], sa[:kept], sb[:kept]
+
+
+@compiled()
+def _intervals(s0, s1, span, h0, G, ng, nm, done, piece, j, sa, sb):  # pragma: no cover
+    """Each piece's ng graded, nm even and ng graded intervals, from s0 to exactly s1,
+    leaving out the first ``done`` of each; returns how many were written."""
+    k = 0
+    for p in range(len(ng)):
+        g, m = ng[p], nm[p]
+        count = 2 * g + m
+        mid = (span[p] - 2.0 * G[p]) / m
+        run = 0.0
+        for i in range(count):
+            if i < g:
+                size = h0[p] * GROWTH**i
+            elif i >= g + m:
+                size = h0[p] * GROWTH ** (count - 1 - i)
+            else:
+                size = mid
+            a = s0[p] + run
+            run += size
+            if i >= done[p]:
+                piece[k], j[k] = p, i
+                sa[k] = a
+                sb[k] = s1[p] if i + 1 == count else s0[p] + run
+                k += 1
+    return k
 
 
 def _legs_follow(machine: Machine, lim: Limits, pc: Pieces) -> NDArray[np.bool_]:
