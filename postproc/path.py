@@ -381,13 +381,14 @@ def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover 
 
     ``prog1``/``prog2`` (m, k, 6) are points along the two replaced portions; the
     distance to a portion is bounded above by the distance to the polyline through
-    them plus ``sag`` (how far the portion can bulge from that polyline). A point of
-    the blend's first half is measured to the first portion, of its second half to
-    the second, the middle one to both: the distance to either portion bounds the
-    distance to the path, and each half runs beside its own portion, so this costs
-    half the work of taking the nearer of the two at every point. (On 100 k corners
-    of a CAM program it gave the same bound at all but 2 of 103 k checks, 3 % higher
-    there: a blend at most that much shorter.)
+    them plus ``sag`` (how far the portion can bulge from that polyline). Each
+    point of the blend's first half is measured to the first portion, of its second
+    half to the second, and the middle point to both, keeping the larger: the
+    distance to either portion bounds the distance to the path, and each half's is
+    a smooth function of the blend parameter, whose peak the samples find (the
+    nearer of the two is not: its peak is a kink where they cross, which can fall
+    between two samples; a 160° arc-line corner once left its tolerance by 1.4 %
+    that way).
     """
     m = coef.shape[0]
     out = np.zeros(m)
@@ -406,7 +407,7 @@ def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover 
             elif 2 * k > samples - 1:
                 best = _to_polyline(pt, prog2, c, w) + sag2[c]
             else:
-                best = min(
+                best = max(
                     _to_polyline(pt, prog1, c, w) + sag1[c],
                     _to_polyline(pt, prog2, c, w) + sag2[c],
                 )

@@ -166,6 +166,16 @@ def deviation(pos, line, moves):
     ),
     4000,
 )
+@example(  # once found: an arc-line blend peaked where the nearer portion changed
+    (
+        "G64 P0.2\nG90 G17\nG2 X0.2711 Y2.9753 I0.000 J1.500 F100\n"
+        "G2 X-4.6310 Y-5.9773 I-10.626 J0.000 F100\nG0 X0.0 Y0.0\nG1 X0.0 Y0.0 F100\nM2\n",
+        0.2,
+        False,
+        False,
+    ),
+    1000,
+)
 def test_random_programs_never_overrun_the_legs(prog, rate):
     text, tol, use_z, use_a = prog
     job = Job(text, SLOW, Options(rate_hz=rate), text=True)
