@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from . import kinematics as kin
 from .compiled import compiled
-from .kernels import leg_vector, segment_gap
+from .kernels import angular_row, leg_vector, segment_gap
 from .machine import Machine
 
 COND_ANCHOR = 32
@@ -137,10 +137,8 @@ def _sample_pass(
                 + uz * (f[6, j] * px + f[7, j] * py + f[8, j] * pz)
             )
             # the Jacobian row's change and the plate joint's step since the last sample
-            rx, ry, rz = Bx - f[9, j], By - f[10, j], Bz - f[11, j]
-            wx = (ry * uz - rz * uy) * inv_L
-            wy = (rz * ux - rx * uz) * inv_L
-            wz = (rx * uy - ry * ux) * inv_L
+            wx, wy, wz = angular_row(Bx - f[9, j], By - f[10, j], Bz - f[11, j], ux, uy, uz)
+            wx, wy, wz = wx * inv_L, wy * inv_L, wz * inv_L
             e0, e1, e2, e3, e4, e5 = ux - p0, uy - p1, uz - p2, wx - p3, wy - p4, wz - p5
             step2[j] += e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3 + e4 * e4 + e5 * e5
             ex, ey, ez = dx - p6, dy - p7, dz - p8
@@ -168,15 +166,13 @@ def _jacobian_rows(f, idx, plate, base, inv_L, J):  # pragma: no cover - compile
             )
             q = math.sqrt(dx * dx + dy * dy + dz * dz)
             ux, uy, uz = dx / q, dy / q, dz / q
-            rx, ry, rz = base[i, 0] - tx, base[i, 1] - ty, base[i, 2] - tz
+            wx, wy, wz = angular_row(base[i, 0] - tx, base[i, 1] - ty, base[i, 2] - tz, ux, uy, uz)
             J[k, i, 0], J[k, i, 1], J[k, i, 2] = ux, uy, uz
-            J[k, i, 3] = (ry * uz - rz * uy) * inv_L
-            J[k, i, 4] = (rz * ux - rx * uz) * inv_L
-            J[k, i, 5] = (rx * uy - ry * ux) * inv_L
+            J[k, i, 3], J[k, i, 4], J[k, i, 5] = wx * inv_L, wy * inv_L, wz * inv_L
 
 
 @compiled()
-def _segment_rows(f, idx, plate, base, pi, pj, out):  # pragma: no cover - compiled
+def _pair_distances(f, idx, plate, base, pi, pj, out):  # pragma: no cover - compiled
     """Least distances out (m, pairs) between the leg segments of pairs (pi, pj) at idx."""
     top = np.empty((6, 3))
     for k in range(len(idx)):
@@ -274,6 +270,7 @@ class Checker:
         self._hist = np.full((6, 3), np.nan)
         self._k0 = 0  # global index of the block's first sample
         self._pass = _Pass()
+        self._inv_dt = np.array([1.0 / dt, 1.0 / dt**2, 1.0 / dt**3])  # speed, accel, jerk
         self._L = machine.characteristic_length
 
     # -- per block -----------------------------------------------------------------
@@ -303,7 +300,7 @@ class Checker:
             m.base_axes,
             m.plate_axes,
             1.0 / self._L,
-            np.array([1.0 / self.dt, 1.0 / self.dt**2, 1.0 / self.dt**3]),
+            self._inv_dt,
             self._hist,
             COND_ANCHOR,
             GAP_ANCHOR,
@@ -383,7 +380,7 @@ class Checker:
         """Distances (m, 15) of all leg pairs at samples idx."""
         m = self.m
         out = np.empty((len(idx), len(_PAIR_I)))
-        _segment_rows(f, idx, m.plate_joints, m.base_joints, _PAIR_I, _PAIR_J, out)
+        _pair_distances(f, idx, m.plate_joints, m.base_joints, _PAIR_I, _PAIR_J, out)
         return out
 
     def _condition(self, f: NDArray, delta: NDArray, n: int) -> NDArray[np.float64]:

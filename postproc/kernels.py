@@ -148,6 +148,13 @@ def euler_rate_axes(pitch: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDA
     return out.reshape(3, 3, -1)
 
 
+@compiled(inline="always")
+def angular_row(rx, ry, rz, ux, uy, uz):  # pragma: no cover - compiled
+    """The angular half of one twist row, w = r × u with r = B − T: what
+    :func:`angular_rows` computes for arrays, for compiled callers."""
+    return ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
+
+
 def angular_rows(r: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
     """The angular half of the twist rows, w = r × u (3, 6, n), with r = B − T (3, 6, n)."""
     w = np.empty(np.broadcast_shapes(r.shape, u.shape))

@@ -178,7 +178,7 @@ class Machine:
     ``base_joints`` (6, 3) are in the base frame, ``plate_joints`` (6, 3) in the
     top-plate frame; leg i joins ``base_joints[i]`` to ``plate_joints[i]``.
     ``base_axes`` / ``plate_axes`` (6, 3) are the unit cone axes of the joints,
-    each in its own frame.
+    each in its own frame. ``home_rotation`` (3, 3) is R of the home pose.
     """
 
     spec: MachineSpec
@@ -188,6 +188,7 @@ class Machine:
     plate_axes: NDArray[np.float64]
     home: NDArray[np.float64]
     tool_tip: NDArray[np.float64]
+    home_rotation: NDArray[np.float64]
 
     @property
     def name(self) -> str:
@@ -278,6 +279,7 @@ def _resolve(spec: MachineSpec, source: str) -> Machine:
         plate_axes=plate_axes,
         home=home,
         tool_tip=np.array(spec.tool.tip_mm, dtype=np.float64),
+        home_rotation=R_home,
     )
 
 

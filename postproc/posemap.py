@@ -21,16 +21,14 @@ from numpy.typing import NDArray
 from .compiled import compiled
 from .kernels import euler_of, rotation_of
 from .machine import Machine
-from .rotation import matrix_from_rpy
 
 
 def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:
     """(12, n): the row-major entries of R and then T, for positions pos (n, 6)."""
     f = np.empty((12, len(pos)))
     turned = bool(np.any(machine.home[3:] != 0.0))
-    R_home = matrix_from_rpy(machine.home[3:])
     pos = np.ascontiguousarray(pos, dtype=np.float64)
-    _feature_rows(pos, turned, R_home, machine.tool_tip, f)
+    _feature_rows(pos, turned, machine.home_rotation, machine.tool_tip, f)
     return f
 
 
@@ -74,6 +72,5 @@ def _pose_rows(f, out):  # pragma: no cover - compiled
 
 def home_position(machine: Machine) -> NDArray[np.float64]:
     """The machine position (A = B = C = 0) that puts the plate at its home pose."""
-    R_home = matrix_from_rpy(machine.home[3:])
-    p = R_home.T @ (machine.tool_tip - machine.home[:3])
+    p = machine.home_rotation.T @ (machine.tool_tip - machine.home[:3])
     return np.concatenate([p, np.zeros(3)])

@@ -32,7 +32,6 @@ from .compiled import compiled
 from .kernels import leg_rates
 from .machine import Machine
 from .path import BUFFER, KIND_BLEND, KIND_HOLD, Pieces, evaluate, path_blocks, point
-from .rotation import matrix_from_rpy
 from .topp import solve
 
 RATE_HZ = (1.0, 100_000.0)
@@ -362,7 +361,7 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
         pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, pc.feed, pc.feed_rot,
         _legs_follow(machine, lim, pc),
         piece, sa, sb, delta,
-        machine.base_joints, machine.plate_joints, machine.tool_tip, _home_rotation(machine),
+        machine.base_joints, machine.plate_joints, machine.tool_tip, machine.home_rotation,
         lims, xcap, speed_of, offs, used, A, B, H,
     )  # fmt: skip
     last_of_piece = np.flatnonzero(np.append(piece[1:] != piece[:-1], True))
@@ -477,11 +476,6 @@ def _legs_follow(machine: Machine, lim: Limits, pc: Pieces) -> NDArray[np.bool_]
     slow = pc.feed <= 0.999 * lim.leg_speed
     bound = math.sqrt(3.0) * lim.accel + pc.feed**2 / machine.min_length
     return still & slow & (bound <= 0.5 * lim.leg_accel)
-
-
-def _home_rotation(machine: Machine) -> NDArray[np.float64]:
-    """R_home (3, 3): the plate's rotation at its home pose."""
-    return matrix_from_rpy(machine.home[3:])
 
 
 REACH_ENDS = (0.0, 2.0)

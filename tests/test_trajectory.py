@@ -178,7 +178,7 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
     from postproc import posemap
     from postproc.kernels import leg_rates
     from postproc.path import path_blocks, point
-    from postproc.trajectory import Limits, _home_rotation, _legs_follow
+    from postproc.trajectory import Limits, _legs_follow
 
     start = tuple(posemap.home_position(m))
     lim = Limits.of(m)
@@ -190,7 +190,7 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
     P, dP, ddP, q1, q2 = (np.empty(6) for _ in range(5))
     J = np.empty((6, 6))
     work = np.full((9, 4), np.nan)
-    args = (m.base_joints, m.plate_joints, m.tool_tip, _home_rotation(m), work)
+    args = (m.base_joints, m.plate_joints, m.tool_tip, m.home_rotation, work)
     checked = 0
     for i in np.flatnonzero(follow):
         for s in np.linspace(pc.s0[i], pc.s1[i], 9):
