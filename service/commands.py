@@ -16,8 +16,9 @@ from postproc.errors import InputError
 
 from .settings import HEARTBEAT_S, LOCAL_HOSTS, Settings
 
-MIN_LEASE_BEATS = 3
-"""A lease must outlast this many heartbeats."""
+MIN_LEASE_BEATS = 10
+"""A lease must outlast this many heartbeats: on a busy two-core host a job's heartbeat
+was measured held back up to 1.8 s while the job started (its kernels compiling)."""
 
 DEFAULT_OPENAPI = Path("openapi") / "openapi.json"
 

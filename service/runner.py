@@ -242,10 +242,14 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
 
 def _child_init() -> None:
     """Pool processes die with their parent (Linux), so a killed server leaves no orphans;
-    one BLAS thread each, since the pool already runs a job per core."""
+    one BLAS thread each, since the pool already runs a job per core; a process that
+    crashes (a signal, not an exception) leaves every thread's stack in the server log."""
+    import faulthandler
+
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
+    faulthandler.enable()
     try:
         import ctypes
         import signal

@@ -6,12 +6,16 @@ PostgreSQL, a conditional UPDATE everywhere), keeps a lease alive with
 heartbeats, and a job whose lease expires goes back to the queue, so a crashed
 server never loses an accepted job. Results are files beside the store, moved
 into place before the job is marked done.
+
+Every commit waits for the disk except a heartbeat's: a beat lost in a power cut
+costs nothing (the next one, or the lease, settles it), while a flush per beat,
+twice a second per job, can hold a beat back past a short lease on a busy disk.
 """
 
 from __future__ import annotations
 
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime, timedelta
 from typing import Any
@@ -27,6 +31,7 @@ from sqlalchemy import (
     event,
     func,
     select,
+    text,
     update,
 )
 from sqlalchemy.engine import Engine
@@ -80,10 +85,15 @@ class Store:
     def __init__(self, url: str) -> None:
         self.url = url
         self.engine: Engine = create_engine(url, future=True, pool_pre_ping=True)
+        self.beat_engine = self.engine
         if self.engine.dialect.name == "sqlite":
-            event.listen(self.engine, "connect", _sqlite_pragmas)
+            event.listen(self.engine, "connect", _sqlite_pragmas("FULL"))
+            # SQLite syncs per connection: heartbeats get connections of their own
+            self.beat_engine = create_engine(url, future=True, pool_pre_ping=True)
+            event.listen(self.beat_engine, "connect", _sqlite_pragmas("NORMAL"))
         Base.metadata.create_all(self.engine)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self.beat_sessions = sessionmaker(self.beat_engine)
 
     @contextmanager
     def session(self) -> Iterator[Session]:
@@ -92,6 +102,7 @@ class Store:
 
     def dispose(self) -> None:
         self.engine.dispose()
+        self.beat_engine.dispose()
 
     # -- jobs -------------------------------------------------------------------
 
@@ -169,8 +180,10 @@ class Store:
 
     def heartbeat(self, job_id: str, worker: str, attempt: int, progress: float) -> bool:
         """Record progress; False when the job was cancelled or taken away (a later
-        attempt, or another worker, holds it now)."""
-        with self.session() as s:
+        attempt, or another worker, holds it now). Its commit does not wait for the disk."""
+        with self.beat_sessions() as s, s.begin():
+            if self.beat_engine.dialect.name == "postgresql":
+                s.execute(text("SET LOCAL synchronous_commit TO OFF"))
             res = s.execute(
                 update(JobRow)
                 .where(*self._held(job_id, worker, attempt))
@@ -305,13 +318,22 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _sqlite_pragmas(conn, _record) -> None:
-    """WAL with synchronous=FULL: an accepted job is on disk before the 202 goes out."""
-    cur = conn.cursor()
-    cur.execute("PRAGMA journal_mode=WAL")
-    cur.execute("PRAGMA synchronous=FULL")
-    cur.execute("PRAGMA busy_timeout=10000")
-    cur.close()
+def _sqlite_pragmas(synchronous: str) -> Callable[[Any, Any], None]:
+    """A connect hook: WAL, ``synchronous`` and a 10 s wait for the write lock.
+
+    FULL for the store's own connections (an accepted job is on disk before the 202
+    goes out); NORMAL for heartbeats (a commit survives a crashed process and reaches
+    the disk at the next checkpoint).
+    """
+
+    def on_connect(conn, _record) -> None:
+        cur = conn.cursor()
+        cur.execute("PRAGMA journal_mode=WAL")
+        cur.execute(f"PRAGMA synchronous={synchronous}")
+        cur.execute("PRAGMA busy_timeout=10000")
+        cur.close()
+
+    return on_connect
 
 
 def aware(dt: datetime | None) -> datetime | None:

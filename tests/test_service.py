@@ -52,7 +52,7 @@ def csv_rows(text: str) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    s = Server(tmp_path_factory.mktemp("srv"), "--workers", "2", "--lease", "3").start()
+    s = Server(tmp_path_factory.mktemp("srv"), "--workers", "2", "--lease", "5").start()
     yield s
     s.stop()
 
@@ -215,7 +215,9 @@ def test_an_accepted_job_survives_sigkill(tmp_path):
         + "".join(f"G1 X{a:.4f} Y{b:.4f}\n" for a, b in zip(x, y, strict=True))
         + "M2\n"
     )
-    s = Server(tmp_path / "data", "--workers", "1", "--lease", "2").start()
+    # the restarted server re-queues the dead one's job at once, so no lease lapses: the
+    # default lease, far above the heartbeat stalls of a busy host, keeps it to 2 attempts
+    s = Server(tmp_path / "data", "--workers", "1").start()
     try:
         job = s.submit_file(prog)
         now = s.wait_while(job["id"], ("queued",))
@@ -378,6 +380,20 @@ def test_openapi_document_is_committed_and_current():
     assert committed == openapi_document(), "run `hexapod openapi` and commit openapi/openapi.json"
     paths = committed["paths"]
     assert {"/api/v1/jobs", "/api/v1/jobs/{job_id}/events", "/api/v1/machines"} <= set(paths)
+
+
+def test_only_heartbeats_commit_without_waiting_for_the_disk(tmp_path):
+    from service.store import Store
+
+    from .store_probe import commit_levels
+
+    store = Store(f"sqlite:///{tmp_path / 's.sqlite'}")
+    job = store.create_job(
+        machine="paper", program_name="p.ngc", program_size=1, program_lines=1, options={}
+    )
+    # SQLite's synchronous: 2 FULL (flushed at each commit), 1 NORMAL (at checkpoints)
+    assert commit_levels(store, job.id, "w") == {"claim": "2", "heartbeat": "1", "finish": "2"}
+    store.dispose()
 
 
 def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):

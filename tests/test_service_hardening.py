@@ -317,14 +317,14 @@ def test_a_stale_attempt_neither_writes_nor_ends_the_job(tmp_path):
     assert [p.name for p in (settings.results / row.id).iterdir()] == [str(second.attempts)]
 
 
-def test_a_lease_under_three_heartbeats_is_refused():
+def test_a_lease_under_ten_heartbeats_is_refused():
     proc = subprocess.run(
-        [sys.executable, "-m", "postproc.cli", "serve", "--lease", "1.0"],
+        [sys.executable, "-m", "postproc.cli", "serve", "--lease", "4.9"],
         capture_output=True,
         text=True,
         timeout=60,
     )
-    assert proc.returncode == 2 and "--lease must be at least 1.5 s" in proc.stderr
+    assert proc.returncode == 2 and "--lease must be at least 5 s" in proc.stderr
 
 
 def test_sigterm_requeues_running_jobs_at_once(tmp_path):

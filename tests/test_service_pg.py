@@ -106,10 +106,25 @@ def test_postgresql_claims_are_exclusive(pg_url):
     store.dispose()
 
 
+def test_only_heartbeats_commit_without_waiting_for_the_disk_on_postgresql(pg_url):
+    from service.store import Store
+
+    from .store_probe import commit_levels
+
+    store = Store(pg_url)
+    while store.claim("drain") is not None:  # jobs an earlier test left queued
+        pass
+    job = store.create_job(
+        machine="paper", program_name="p.ngc", program_size=1, program_lines=1, options={}
+    )
+    assert commit_levels(store, job.id, "w") == {"claim": "on", "heartbeat": "off", "finish": "on"}
+    store.dispose()
+
+
 def _worker(pg_url: str, data: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "postproc.cli", "worker", "--db", pg_url, "--data", str(data),
-         "--workers", "1", "--lease", "3"],
+         "--workers", "1", "--lease", "5"],
         stdout=(data / f"worker-{time.monotonic_ns()}.log").open("wb"),
         stderr=subprocess.STDOUT,
         start_new_session=True,
@@ -131,7 +146,7 @@ def test_a_server_and_two_workers_share_one_database_and_survive_a_kill(pg_url, 
             + "M2\n"
         )  # fmt: skip
         progs.append(p)
-    server = Server(data, "--db", pg_url, "--workers", "1", "--lease", "3").start()
+    server = Server(data, "--db", pg_url, "--workers", "1", "--lease", "5").start()
     workers = [_worker(pg_url, data), _worker(pg_url, data)]
     try:
         jobs = [server.submit_file(p) for p in progs]
