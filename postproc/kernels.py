@@ -53,8 +53,9 @@ def _rotation_rows(angles, out):  # pragma: no cover - compiled
 
 
 def rotation_entries(angles_rad: NDArray[np.float64], out: NDArray[np.float64]) -> None:
-    """Fill ``out`` (9, n) with the row-major entries of R for roll, pitch, yaw ``(3, n)``."""
-    _rotation_rows(angles_rad, out)
+    """Fill the first n columns of ``out`` (9, m ≥ n, C order) with the row-major entries
+    of R for roll, pitch, yaw ``(3, n)`` (the angles in any layout: one compiled signature)."""
+    _rotation_rows(np.ascontiguousarray(angles_rad), out)
 
 
 @compiled(inline="always")

@@ -74,7 +74,7 @@ def inverse(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
         block = p[start : start + CHUNK]
         n = len(block)
         f, g, s = F[:, :n], G[:, :n], S[:, :n]
-        rotation_entries(np.radians(block[:, 3:].T), f)
+        rotation_entries(np.radians(block[:, 3:].T), F)
         f[9:] = block[:, :3].T
         np.matmul(M, f, out=g)
         g -= b[:, None]

@@ -282,7 +282,7 @@ def evaluate(
     return tuple(out[: order + 1])
 
 
-@compiled()
+@compiled(cached=False)  # callers specialise it on a literal order
 def point(kind, length, p0, d, arc, coef, i, s, order, P, dP, ddP):  # pragma: no cover
     """P, dP/ds and (order 2) d²P/ds² of piece i at local parameter s, into P, dP, ddP (6,)."""
     L = length[i]

@@ -1,4 +1,9 @@
-"""Compiled kernels keep working where numba cannot keep a cache."""
+"""Compiled kernels: working where numba cannot keep a cache, one signature each where it can."""
+
+import os
+import pickle
+import subprocess
+import sys
 
 import numpy as np
 
@@ -13,3 +18,42 @@ def test_a_function_numba_cannot_cache_still_compiles():
     fn = compiled()(scope["total"])
     assert fn(np.arange(5.0)) == 10.0
     assert fn.__class__.__name__ == "CPUDispatcher"
+
+
+SMALL = """G21 G90 G64 P0.02
+G1 X5 Y0 F1200
+G2 X10 Y5 I0 J5
+G1 X10 Y10 A2 B-1
+G61 G1 X0 Y10
+G4 P0.1
+G64 G3 X0 Y0 I0 J-5 C3
+M2
+"""
+
+
+def test_a_job_leaves_each_cached_kernel_one_signature(tmp_path):
+    # numba's cache is unsafe for a function of several overloads that processes save at
+    # once (the path worker and the planner compile side by side on a cold cache): a job
+    # in every process it uses, from a cold cache, must leave one overload per index
+    cache = tmp_path / "cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    prog = tmp_path / "p.ngc"
+    prog.write_text(SMALL)
+    post = ["post", str(prog), "-o", str(tmp_path / "legs.npy")]
+    report = str(tmp_path / "r.json")
+    hil = ["hil", str(prog), "--loop", "servo", "--feed-forward", "--report", report]
+    for args in (post, hil):
+        run = subprocess.run(
+            [sys.executable, "-m", "postproc.cli", *args], env=env, capture_output=True, text=True
+        )
+        assert run.returncode == 0, run.stderr
+    indexes = sorted(cache.rglob("*.nbi"))
+    assert len(indexes) >= 15, indexes  # the job's kernels were cached there
+    several = {}
+    for index in indexes:
+        with index.open("rb") as f:
+            pickle.load(f)  # numba's version
+            _stamp, overloads = pickle.loads(f.read())
+        if len(overloads) != 1:
+            several[index.name] = [str(key[0]) for key in overloads]
+    assert not several, several
