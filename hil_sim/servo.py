@@ -316,6 +316,15 @@ class ServoPhysics:
         self.stroke = stroke_mm
         self.quick_stop = quick_stop_mm_s2
         self.set_period(cycle_s)
+        self._compile()
+
+    def _compile(self) -> None:
+        """Compile (or load) the servo kernel now, with the types :meth:`step` passes, and
+        run it for no period: from a cold cache compiling takes seconds, longer than a
+        master waits for the first cycle's answers."""
+        idle = np.zeros(len(self.state), dtype=bool)
+        seg = np.zeros((len(self.state), 4))
+        _run(self.state, self.ctl, seg, self.par, self.phi, self.gam, 0, idle, idle, _NO_TRACE)
 
     def set_period(self, cycle_s: float) -> None:
         """The interpolation period (0x60C2): a whole number of servo periods fits in it."""

@@ -192,6 +192,23 @@ class _DelayedEcho:
         return out
 
 
+def test_the_servo_kernel_is_ready_before_the_first_bus_cycle():
+    # a fresh process: what construction compiled (or loaded), and what the first step
+    # adds (nothing: from a cold cache that compile outlasts the master's answer timeout)
+    code = (
+        "import numpy as np\n"
+        "from hil_sim import servo\n"
+        "ph = servo.ServoPhysics(6, 0.004, servo.ServoLoop(), 300.0, 500.0)\n"
+        "before = list(servo._run.signatures)\n"
+        "on = np.ones(6, dtype=bool)\n"
+        "ph.step(np.full(6, 0.01), on, ~on)\n"
+        "print(len(before), before == list(servo._run.signatures))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["1", "True"]
+
+
 def test_samples_are_compared_with_the_answer_from_when_they_were_due(tmp_path):
     from postproc.pipeline import Job
 
