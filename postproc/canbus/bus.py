@@ -11,11 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
-
-import can
+from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    import can
 
 DEFAULT = {"interface": "virtual", "channel": "hexapod"}
 FORBIDDEN = {"udp_multicast"}
@@ -45,6 +46,8 @@ def resolve(
     options: Mapping[str, Any] | None = None,
 ) -> BusConfig:
     """The bus configuration: explicit values, then environment and can.conf, then defaults."""
+    import can  # here, not at import: commands that use no bus start without python-can
+
     explicit: dict[str, Any] = dict(options or {})
     for key, value in (("interface", interface), ("channel", channel), ("bitrate", bitrate)):
         if value is not None:
@@ -67,6 +70,8 @@ def resolve(
 
 
 def _file_config() -> dict[str, Any]:
+    import can
+
     try:
         return can.util.load_file_config()
     except Exception:  # an unreadable can.conf is python-can's to report when it is used
@@ -75,6 +80,8 @@ def _file_config() -> dict[str, Any]:
 
 def open_bus(cfg: BusConfig) -> can.BusABC:
     """A python-can bus; InputError naming the interface when it cannot be opened."""
+    import can
+
     try:
         return can.Bus(interface=cfg.interface, channel=cfg.channel, **cfg.options)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
