@@ -472,10 +472,27 @@ def _legs_follow(machine: Machine, lim: Limits, pc: Pieces) -> NDArray[np.bool_]
     checks report). Where that stays under half the legs' limit (room for the stretch
     between grid points), the axes' own rows decide.
     """
-    still = ~np.any(pc.d[:, 3:], axis=1) & ~np.any(pc.coef[:, 1:, 3:], axis=(1, 2))
     slow = pc.feed <= 0.999 * lim.leg_speed
     bound = math.sqrt(3.0) * lim.accel + pc.feed**2 / machine.min_length
-    return still & slow & (bound <= 0.5 * lim.leg_accel)
+    follow = slow & (bound <= 0.5 * lim.leg_accel)
+    _unless_rotary(pc.d, pc.coef, follow)
+    return follow
+
+
+@compiled()
+def _unless_rotary(d, coef, follow):  # pragma: no cover - compiled
+    """Clear ``follow`` on the pieces that move a, b or c (a line's or arc's d, a blend's
+    quintic beyond its constant term): one pass, where numpy's reductions over the
+    strided a, b, c columns cost 0.5 ms a buffer."""
+    for p in range(len(follow)):
+        if follow[p]:
+            for a in range(3, 6):
+                moved = d[p, a] != 0.0
+                for j in range(1, 6):
+                    moved = moved or coef[p, j, a] != 0.0
+                if moved:
+                    follow[p] = False
+                    break
 
 
 REACH_ENDS = (0.0, 2.0)

@@ -187,6 +187,8 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
     (pc, _), *_ = [b for b in path_blocks(parse_text(text, position=start), lim, start) if b[0]]
     follow = _legs_follow(m, lim, pc)
     assert follow.any() and not follow.all()  # the A move's pieces get the legs evaluated
+    rotary = np.any(pc.d[:, 3:], axis=1) | np.any(pc.coef[:, 1:, 3:], axis=(1, 2))
+    assert rotary.any() and not (follow & rotary).any()  # none that turns a, b or c
     P, dP, ddP, q1, q2 = (np.empty(6) for _ in range(5))
     J = np.empty((6, 6))
     work = np.full((9, 4), np.nan)
