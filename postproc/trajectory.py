@@ -347,11 +347,10 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
     line = np.where(second, pc.line_b[piece], pc.line_a[piece])
 
     blend = pc.kind[piece] == KIND_BLEND
-    offs = np.zeros(n + 1, dtype=np.int64)
-    rows = np.where(blend, 24 * len(REACH_BLEND) + 1, 12 * len(REACH_ENDS))
-    np.cumsum(np.where(delta > 0, rows, 0), out=offs[1:])
-    used = offs[:-1].copy()
-    A, B, H = np.empty(offs[-1]), np.empty(offs[-1]), np.empty(offs[-1])
+    most = np.where(blend, 24 * len(REACH_BLEND) + 1, 12 * len(REACH_ENDS))  # rows at most
+    room = int(most[delta > 0].sum())
+    offs, used = np.empty(n + 1, dtype=np.int64), np.empty(n, dtype=np.int64)
+    A, B, H = np.empty(room), np.empty(room), np.empty(room)
     xcap = np.full(n + 1, np.inf)
     speed_of = np.zeros((n, 2))
     lims = np.array(
@@ -506,7 +505,10 @@ def _constraints(
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every limit as rows |A·u + B·x| ≤ H per interval, speed caps at the grid points.
 
-    Interval i's rows start at ``offs[i]`` and end before ``used[i]``.
+    Interval i's rows start at ``offs[i]`` and end before ``used[i]``, written here one
+    interval's after the other's (``offs[n]`` is the total): TOPP's passes then stream
+    through them (with each interval's rows at room for the most it could have, they
+    were a quarter of the arrays and solving took half as long again).
 
     Constraint points are each interval's ends, and in blends (whose curvature
     rises and falls) its middle too; x there is x_i + reach·Δ·u with reach 0 … 2.
@@ -540,13 +542,15 @@ def _constraints(
     pa, pb = np.empty((len(inner), 12)), np.empty((len(inner), 12))  # rows a·u + b·x per point
     p_sum, p_c = np.empty((len(inner), 6)), np.empty((len(inner), 6))  # the legs' bound terms
     last_piece, last_s = -1, 0.0
+    row = 0
     for i in range(len(piece)):
+        offs[i] = row
         if delta[i] == 0.0:
+            used[i] = row
             continue
         p = piece[i]
         watch_legs = not follow[p]
         reach = inner if kind[p] == KIND_BLEND else ends
-        row = offs[i]
         pt = 0
         x_top = 0.0
         for r in reach:
@@ -633,3 +637,4 @@ def _constraints(
                         A[row], B[row], H[row] = a, b, h
                         row += 1
         used[i] = row
+    offs[len(piece)] = row
