@@ -185,17 +185,9 @@ class Pieces:
     def __len__(self) -> int:
         return len(self.kind)
 
-    def __reduce__(self):
-        """Pickled compactly, for the path worker's pipe: each piece's rows of ``coef``,
-        ``arc``, ``p0`` and ``d`` only where its kind uses them (blends: the quintic;
-        lines, arcs and holds: p0 and d; arcs: their parameters), and of those only the
-        axes that are not zero throughout (a, b, c in a 3-axis program); the rest are
-        zero by construction. A CAM program's pieces cross in about 40 % of the bytes."""
-        blend, arc = self.kind == KIND_BLEND, self.kind == KIND_ARC
-        rest = {f.name: getattr(self, f.name) for f in fields(Pieces) if f.name not in _SPARSE}
-        own = ~blend
-        packed = [_axes(self.coef[blend]), _axes(self.p0[own]), _axes(self.d[own])]
-        return _unpickle_pieces, (rest, self.arc[arc], *packed)
+    def arrays(self) -> dict[str, NDArray]:
+        """Every field by name (the arrays themselves)."""
+        return {f.name: getattr(self, f.name) for f in fields(Pieces)}
 
     def take(self, idx: NDArray[np.int64] | slice) -> Pieces:
         """The pieces at ``idx`` (copies)."""
@@ -223,42 +215,29 @@ class Pieces:
         )
 
 
-_SPARSE = ("coef", "arc", "p0", "d")
-"""The fields :meth:`Pieces.__reduce__` sends for the pieces whose kind uses them only."""
-
-
-def _axes(x: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """The axes (last index) of x that are not zero everywhere, and x on those only."""
-    keep = np.flatnonzero(np.any(x.reshape(-1, 6) != 0.0, axis=0))
-    return keep, x[..., keep]
-
-
-def _full(shape: tuple[int, ...], rows: NDArray[np.bool_], packed: tuple) -> NDArray:
-    """Zeros of ``shape`` with :func:`_axes`' packed values put back at ``rows``."""
-    keep, values = packed
-    out = np.zeros(shape)
-    if len(keep) == 6:
-        out[rows] = values
-    elif len(keep):
-        part = np.zeros((*values.shape[:-1], 6))
-        part[..., keep] = values
-        out[rows] = part
-    return out
-
-
-def _unpickle_pieces(rest: dict, arc: NDArray, coef: tuple, p0: tuple, d: tuple) -> Pieces:
-    kind = rest["kind"]
-    n = len(kind)
-    blend, is_arc = kind == KIND_BLEND, kind == KIND_ARC
-    arcs = np.zeros((n, 7))
-    arcs[is_arc] = arc
-    return Pieces(
-        coef=_full((n, 6, 6), blend, coef),
-        arc=arcs,
-        p0=_full((n, 6), ~blend, p0),
-        d=_full((n, 6), ~blend, d),
-        **rest,
-    )
+PIECE_ROWS: dict[str, tuple[tuple[int, ...], type]] = {
+    "kind": ((), np.int64),
+    "s0": ((), np.float64),
+    "s1": ((), np.float64),
+    "length": ((), np.float64),
+    "p0": ((6,), np.float64),
+    "d": ((6,), np.float64),
+    "arc": ((7,), np.float64),
+    "coef": ((6, 6), np.float64),
+    "line_a": ((), np.int64),
+    "line_b": ((), np.int64),
+    "feed": ((), np.float64),
+    "feed_rot": ((), np.float64),
+    "programmed": ((2,), np.float64),
+    "turn": ((), np.float64),
+    "hold": ((), np.float64),
+    "stop": ((), np.bool_),
+    "done": ((), np.int64),
+}
+"""One piece of each :class:`Pieces` field: its shape and dtype."""
+BLOCK_PIECES = 2 * BUFFER
+"""The most pieces :func:`path_blocks` yields at once: a block's moves (``BUFFER`` at
+most) and a blend between each two."""
 
 
 def evaluate(

@@ -34,6 +34,7 @@ from .path import path_blocks
 from .path_worker import remote_path_blocks
 from .processes import keep_freed_memory, worker_context
 from .program import Program
+from .ring import Ring
 from .trajectory import Planner
 
 FIT_FEED_NOTE = (
@@ -274,35 +275,27 @@ class _InlineChecks(_Checks):
 
 
 _SLOTS = 4
-"""Blocks in flight between the planner and the worker (shared-memory ring slots)."""
+"""Blocks in flight between the planner and the check worker (ring slots)."""
+
+SAMPLE_ROWS = {"t": ((), np.float64), "line": ((), np.int64), "pos": ((6,), np.float64)}
+"""One sample as the check worker receives it (a :class:`~postproc.ring.Ring` layout)."""
 
 
-def _slot_view(buf, slot: int, rows: int) -> NDArray[np.float64]:
-    """Slot ``slot`` of the ring as an (8, rows) array: t, line, then x y z a b c."""
-    return np.ndarray((8, rows), dtype=np.float64, buffer=buf, offset=slot * 8 * rows * 8)
-
-
-def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float) -> None:
+def _worker(inbox, outbox, ring: Ring, m: Machine, dt: float) -> None:
     """Child process: the checks of the ring slots it is told about; then the results."""
-    from multiprocessing import shared_memory
-
     # LAPACK's SVDs at the condition anchors could start BLAS threads that spin on the
     # cores the other two processes need (with the earlier numpy checks: 9.8 s against
     # 7.0 s for 300 k lines)
     threadpool_limits(1)
     keep_freed_memory()
-    shm = shared_memory.SharedMemory(name=shm_name)  # the parent owns and unlinks it
     checks = _InlineChecks(m, dt)
     try:
         while True:
             item = inbox.recv()
             if item is None:
                 break
-            slot, n = item
-            v = _slot_view(shm.buf, slot, rows)
-            t, line, pos = v[0, :n].copy(), v[1, :n].astype(np.int64), v[2:, :n].T.copy()
-            free.release()
-            checks.take(t, line, pos)
+            block = ring.take(*item)
+            checks.take(block["t"], block["line"], block["pos"])
         outbox.send(("ok", checks.finish()))
     except BaseException as exc:  # report, never hang the parent
         import traceback
@@ -310,7 +303,7 @@ def _worker(inbox, outbox, free, shm_name: str, rows: int, m: Machine, dt: float
         outbox.send(("error", f"{exc!r}\n{traceback.format_exc()}"))
     finally:
         outbox.close()
-        shm.close()
+        ring.close()
 
 
 def checked_job(
@@ -341,36 +334,27 @@ class _ProcessChecks(_Checks):
     worker maps the positions again: cheaper than sending the legs' vectors)."""
 
     def __init__(self, m: Machine, dt: float) -> None:
-        from multiprocessing import shared_memory
-
         self.m = m
-        self.rows = Planner.CHUNK
         ctx = worker_context()
-        self.shm = shared_memory.SharedMemory(create=True, size=_SLOTS * 8 * self.rows * 8)
-        self.free = ctx.Semaphore(_SLOTS)
-        self.slot = 0
+        self.ring: Ring | None = Ring(ctx, SAMPLE_ROWS, Planner.CHUNK, _SLOTS)
         inbox, self.send_end = ctx.Pipe(duplex=False)
         self.recv_end, outbox = ctx.Pipe(duplex=False)
-        args = (inbox, outbox, self.free, self.shm.name, self.rows, m, dt)
+        args = (inbox, outbox, self.ring, m, dt)
         self.proc = ctx.Process(target=_worker, args=args, daemon=True)
         self.proc.start()
         inbox.close()
         outbox.close()
 
     def take(self, t, line, pos):
-        n = len(t)
-        while not self.free.acquire(timeout=1.0):
+        def waiting() -> None:
             if not self.proc.is_alive():
                 self._failed()
-        v = _slot_view(self.shm.buf, self.slot, self.rows)
-        v[0, :n] = t
-        v[1, :n] = line
-        v[2:, :n] = pos.T
+
+        slot = self.ring.put({"t": t, "line": line, "pos": pos}, waiting)
         try:
-            self.send_end.send((self.slot, n))
+            self.send_end.send(slot)
         except (BrokenPipeError, EOFError, OSError):
             self._failed()
-        self.slot = (self.slot + 1) % _SLOTS
         _, lengths, pose = map_block(self.m, pos)  # what the frame needs
         return lengths, pose
 
@@ -397,10 +381,9 @@ class _ProcessChecks(_Checks):
         return payload
 
     def _release(self) -> None:
-        if self.shm is not None:
-            self.shm.close()
-            self.shm.unlink()
-            self.shm = None
+        if self.ring is not None:
+            self.ring.close()
+            self.ring = None
 
     def close(self) -> None:
         if self.proc.is_alive():

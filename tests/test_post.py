@@ -357,30 +357,6 @@ def test_input_errors_pickle_with_their_place():
         assert type(back) is type(e) and str(back) == str(e) and back.line == e.line
 
 
-def test_pieces_pickle_whole(paper):
-    """Pieces cross the worker's pipe compactly (each kind's own fields only) and come
-    back equal field by field: lines, arcs, helices, blends, rotary moves and holds."""
-    import pickle
-    from dataclasses import fields
-
-    from postproc.path import KIND_ARC, KIND_BLEND, KIND_HOLD, Pieces, path_blocks
-    from postproc.program import Program
-    from postproc.trajectory import Limits
-
-    prog = (
-        "G64 P0.05\nG1 X5 Y1 Z48 F900\nG2 X8 Y4 I0 J3\nG1 X9 A5\nG4 P0.2\n"
-        "G3 X9 Y8 Z45 I-2 J2\nG1 X2 B-3\nG1 Y1\nM2\n"
-    )
-    start = tuple(posemap.home_position(paper))
-    blocks = path_blocks(Program(prog, True, "p").placed_moves(start), Limits.of(paper), start)
-    (pc, final), *_ = [b for b in blocks if b[0] is not None]
-    assert final and {KIND_ARC, KIND_BLEND, KIND_HOLD} <= set(pc.kind.tolist())
-    back = pickle.loads(pickle.dumps(pc))
-    assert len(pickle.dumps(pc)) < 0.8 * sum(getattr(pc, f.name).nbytes for f in fields(Pieces))
-    for f in fields(Pieces):
-        np.testing.assert_array_equal(getattr(back, f.name), getattr(pc, f.name), err_msg=f.name)
-
-
 def test_a_stream_left_early_stops_the_path_worker(paper, tmp_path):
     """Closing the stream after its first frame ends the worker process (none is left)."""
     import multiprocessing as mp
