@@ -35,9 +35,9 @@ GAP_ANCHOR = 32
 
 
 def _ratio(sv: NDArray) -> NDArray:
-    """σmax/σmin per row of singular values; inf where singular."""
+    """σmax/σmin per row of (σmax, σmin); inf where singular."""
     with np.errstate(divide="ignore"):
-        return np.where(sv[:, -1] > 0, sv[:, 0] / sv[:, -1], np.inf)
+        return np.where(sv[:, 1] > 0, sv[:, 0] / sv[:, 1], np.inf)
 
 
 def _pair(index: int) -> tuple[int, tuple[int, int]]:
@@ -154,9 +154,22 @@ def _sample_pass(
         gap_delta[j] = 2.0 * g_acc
 
 
+JACOBI_TOL = 1e-10
+"""One-sided Jacobi stops once every column pair's cosine is below this: the singular
+values' relative error goes as its square, far below the double rounding that remains."""
+
+
 @compiled()
-def _jacobian_rows(f, idx, plate, base, inv_L, J):  # pragma: no cover - compiled
-    """Homogeneous twist Jacobians J (m, 6, 6) at samples idx: row i = [u_i, w_i]."""
+def _singular_extremes(f, idx, plate, base, inv_L, out):  # pragma: no cover - compiled
+    """Largest and smallest singular values out (m, 2) of the homogeneous twist Jacobian
+    at samples idx (row i = [u_i, w_i / L]).
+
+    One-sided (Hestenes) Jacobi: plane rotations make the columns orthogonal, and their
+    norms are then the singular values, each to high relative accuracy (the matrix is
+    never squared). A 6×6 needs a handful of sweeps: about half the time of LAPACK's
+    SVD through numpy, whose call overhead dominates at this size.
+    """
+    A = np.empty((6, 6))
     for k in range(len(idx)):
         j = idx[k]
         tx, ty, tz = f[9, j], f[10, j], f[11, j]
@@ -167,8 +180,45 @@ def _jacobian_rows(f, idx, plate, base, inv_L, J):  # pragma: no cover - compile
             q = math.sqrt(dx * dx + dy * dy + dz * dz)
             ux, uy, uz = dx / q, dy / q, dz / q
             wx, wy, wz = angular_row(base[i, 0] - tx, base[i, 1] - ty, base[i, 2] - tz, ux, uy, uz)
-            J[k, i, 0], J[k, i, 1], J[k, i, 2] = ux, uy, uz
-            J[k, i, 3], J[k, i, 4], J[k, i, 5] = wx * inv_L, wy * inv_L, wz * inv_L
+            A[i, 0], A[i, 1], A[i, 2] = ux, uy, uz
+            A[i, 3], A[i, 4], A[i, 5] = wx * inv_L, wy * inv_L, wz * inv_L
+        for _sweep in range(60):
+            worst = 0.0
+            for p in range(5):
+                for c in range(p + 1, 6):
+                    a = b = g = 0.0
+                    for r in range(6):
+                        a += A[r, p] * A[r, p]
+                        b += A[r, c] * A[r, c]
+                        g += A[r, p] * A[r, c]
+                    if g == 0.0:  # orthogonal already (or a zero column)
+                        continue
+                    cos = abs(g) / math.sqrt(a * b)
+                    worst = max(worst, cos)
+                    if cos < JACOBI_TOL:
+                        continue
+                    zeta = (b - a) / (2.0 * g)
+                    t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                    cs = 1.0 / math.sqrt(1.0 + t * t)
+                    sn = cs * t
+                    for r in range(6):
+                        x, y = A[r, p], A[r, c]
+                        A[r, p] = cs * x - sn * y
+                        A[r, c] = sn * x + cs * y
+            if worst < JACOBI_TOL:
+                break
+        hi, lo = 0.0, np.inf
+        for c in range(6):
+            s = math.sqrt(
+                A[0, c] ** 2
+                + A[1, c] ** 2
+                + A[2, c] ** 2
+                + A[3, c] ** 2
+                + A[4, c] ** 2
+                + A[5, c] ** 2
+            )
+            hi, lo = max(hi, s), min(lo, s)
+        out[k, 0], out[k, 1] = hi, lo
 
 
 @compiled()
@@ -369,12 +419,12 @@ class Checker:
         dist, pair = self._clearance(f, delta, n)
         self._check("clearance", t, line, dist, limit, True, bool(dist.min() < limit), pair)
 
-    def _jacobians(self, f: NDArray, idx: NDArray) -> NDArray:
-        """Homogeneous twist Jacobians (m, 6, 6) at samples idx: row i = [u_i, w_i]."""
+    def _singular(self, f: NDArray, idx: NDArray) -> NDArray:
+        """Largest and smallest singular values (m, 2) of the Jacobians at samples idx."""
         m = self.m
-        J = np.empty((len(idx), 6, 6))
-        _jacobian_rows(f, idx, m.plate_joints, m.base_joints, 1.0 / self._L, J)
-        return J
+        out = np.empty((len(idx), 2))
+        _singular_extremes(f, idx, m.plate_joints, m.base_joints, 1.0 / self._L, out)
+        return out
 
     def _segments(self, f: NDArray, idx: NDArray) -> NDArray:
         """Distances (m, 15) of all leg pairs at samples idx."""
@@ -392,9 +442,9 @@ class Checker:
         the limit.
         """
         anchors = np.arange(0, n, COND_ANCHOR)
-        sv = np.linalg.svd(self._jacobians(f, anchors), compute_uv=False)
+        sv = self._singular(f, anchors)
         smax = np.repeat(sv[:, 0], COND_ANCHOR)[:n]
-        smin = np.repeat(sv[:, -1], COND_ANCHOR)[:n]
+        smin = np.repeat(sv[:, 1], COND_ANCHOR)[:n]
         with np.errstate(divide="ignore"):
             bound = np.where(smin > delta, (smax + delta) / (smin - delta), np.inf)
         cond = np.zeros(n)
@@ -402,7 +452,7 @@ class Checker:
         need = np.flatnonzero(bound > self.limits["condition"])
         need = need[need % COND_ANCHOR != 0]
         if len(need):
-            cond[need] = _ratio(np.linalg.svd(self._jacobians(f, need), compute_uv=False))
+            cond[need] = _ratio(self._singular(f, need))
         bound[anchors] = cond[anchors]
         bound[need] = cond[need]
         st = self.stats

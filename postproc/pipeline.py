@@ -283,8 +283,8 @@ SAMPLE_ROWS = {"t": ((), np.float64), "line": ((), np.int64), "pos": ((6,), np.f
 
 def _worker(inbox, outbox, ring: Ring, m: Machine, dt: float) -> None:
     """Child process: the checks of the ring slots it is told about; then the results."""
-    # LAPACK's SVDs at the condition anchors could start BLAS threads that spin on the
-    # cores the other two processes need (with the earlier numpy checks: 9.8 s against
+    # any BLAS call in the checks could start threads that spin on the cores the other
+    # two processes need (when the condition anchors used LAPACK's SVD: 9.8 s against
     # 7.0 s for 300 k lines)
     threadpool_limits(1)
     keep_freed_memory()

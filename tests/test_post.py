@@ -98,6 +98,49 @@ def test_checker_extremes_match_brute_force(paper):
         assert [g[name] for g in r["legs"]] == pytest.approx(diffs.max(axis=0).tolist())
 
 
+def _jac(m, poses):
+    """Homogeneous twist Jacobians, written out here: rows [u, (B − T) × u / L]."""
+    R = matrix_from_rpy(poses[:, 3:])
+    top = poses[:, None, :3] + np.einsum("nij,kj->nki", R, m.plate_joints)
+    u = top - m.base_joints
+    u /= np.linalg.norm(u, axis=2, keepdims=True)
+    w = np.cross(m.base_joints - poses[:, None, :3], u) / m.characteristic_length
+    return np.concatenate([u, w], axis=2)
+
+
+def test_condition_kernel_matches_lapack_on_poses_far_and_near_singular(paper):
+    """The checks' compiled singular values (one-sided Jacobi) against LAPACK's SVD
+    through numpy (``kinematics.condition``): random poses over the workspace, and
+    yaw stepping up to the singular twist at 90°, where the condition number passes
+    1e15; the ratio agrees to rounding times the condition number."""
+    from postproc.checks import Checker
+
+    rng = np.random.default_rng(5)
+    n = 400
+    poses = np.column_stack(
+        [
+            rng.uniform(-60, 60, (n, 2)),
+            rng.uniform(380, 480, n),
+            rng.uniform(-25, 25, (n, 2)),
+            rng.uniform(-60, 60, n),
+        ]
+    )
+    near = np.tile([0.0, 0.0, 430.0, 0.0, 0.0, 90.0], (7, 1))
+    near[:, 5] += [-1, -1e-2, -1e-4, -1e-6, 0, 1e-8, 3]
+    poses = np.vstack([poses, near])
+    f = np.empty((12, len(poses)))
+    f[:9] = matrix_from_rpy(poses[:, 3:]).reshape(-1, 9).T
+    f[9:] = poses[:, :3].T
+    sv = Checker(paper, 0.004)._singular(f, np.arange(len(poses)))
+    want = kin.condition(paper, poses)
+    assert want.max() > 1e15 and want.min() < 25
+    got = sv[:, 0] / sv[:, 1]
+    rel = np.abs(got / want - 1)
+    assert np.all(rel[want < 1e12] <= 1e-12 + 1e-15 * want[want < 1e12])
+    assert np.all(got[want > 1e15] > 1e13)  # singular to rounding both ways
+    np.testing.assert_allclose(sv[:, 0], np.linalg.norm(_jac(paper, poses), ord=2, axis=(1, 2)))
+
+
 def test_checks_carry_their_state_across_blocks(paper):
     """The same samples checked as one block and cut into uneven blocks, on legs checked
     against half the speed and acceleration they reach: the same spans (cuts fall inside
