@@ -14,10 +14,37 @@ second array layout) is not cached itself: each caller's cache holds its code.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from typing import Any
 
 from numba import njit
+
+
+def _arraymath_without_blas_probe() -> None:
+    """Import numba's array-math module with its probe for scipy's BLAS failing.
+
+    numba imports that module when a process loads its first kernel, and the module
+    imports scipy.linalg at once to learn whether np.convolve and np.correlate may call
+    BLAS: 0.13-0.28 s of every command's start-up, spent before the job's first worker
+    exists, for two functions no kernel here uses (they fall back to a plain loop).
+    Kernels that call np.dot or np.linalg still import scipy when they are compiled.
+    Nothing changes where scipy.linalg is loaded already.
+    """
+    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+        return
+    held = sys.modules.get("scipy")
+    sys.modules["scipy"] = None  # type: ignore[assignment]  # import scipy... raises
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if held is None:
+            del sys.modules["scipy"]
+        else:
+            sys.modules["scipy"] = held
+
+
+_arraymath_without_blas_probe()
 
 
 def compiled(*, cached: bool = True, **options: Any) -> Callable[[Callable], Callable]:

@@ -57,3 +57,25 @@ def test_a_job_leaves_each_cached_kernel_one_signature(tmp_path):
         if len(overloads) != 1:
             several[index.name] = [str(key[0]) for key in overloads]
     assert not several, several
+
+
+def test_kernels_load_without_importing_scipy_linalg_and_linear_algebra_still_compiles():
+    """A command's first kernel no longer imports scipy.linalg (numba's BLAS probe), yet
+    scipy.linalg imports afterwards as usual and a kernel calling np.dot and
+    np.linalg compiles and agrees with numpy."""
+    code = (
+        "import sys\n"
+        "from postproc import kernels\n"
+        "import numpy as np\n"
+        "kernels.rotation_entries(np.zeros((3, 2)), np.empty((9, 2)))\n"
+        "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg loaded'\n"
+        "from scipy.linalg import expm\n"
+        "assert abs(expm(np.eye(2))[0, 0] - np.e) < 1e-12\n"
+        "from numba import njit\n"
+        "f = njit(lambda a: np.dot(a, a.T) + np.linalg.inv(a))\n"
+        "a = np.array([[2.0, 1.0], [0.5, 3.0]])\n"
+        "assert np.allclose(f(a), a @ a.T + np.linalg.inv(a))\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
