@@ -443,3 +443,28 @@ def test_cli_parse_ndjson_and_exit_codes(tmp_path):
     assert strict.returncode == 2
     assert strict.stderr.strip().endswith(f"{prog}:3:1: error: Unknown m code used: M428")
     assert "Traceback" not in strict.stderr
+
+
+_SPELLINGS = st.one_of(
+    st.from_regex(r"[-+]?[0-9]{1,4}(\.[0-9]{0,5})?", fullmatch=True),
+    st.from_regex(r"[-+]?\.[0-9]{1,5}", fullmatch=True),
+    st.sampled_from(["1.2.3", ".", "-.", "..", "+", "5..", "0.0.0"]),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(["G0", "G1", ""]), st.lists(_SPELLINGS, min_size=3, max_size=3), _SPELLINGS)
+def test_the_fast_lane_reads_numbers_as_the_reader_does(g, xyz, feed):
+    """A plain motion line (the interpreter's fast lane) and the same line with a
+    comment (the reader and the full executor) give the same moves, or the same error
+    at the same column, for every spelling of a number, including non-numbers."""
+    line = f"{g} X{xyz[0]} Y{xyz[1]} Z{xyz[2]} F{feed}".strip()
+
+    def run(text):
+        try:
+            return [(type(m).__name__, m.end, getattr(m, "feed", None)) for m in moves(text)]
+        except GCodeError as exc:
+            return str(exc)
+
+    fast, full = run(f"G21 F100\n{line}\nM2\n"), run(f"G21 F100\n{line} (full way)\nM2\n")
+    assert fast == full

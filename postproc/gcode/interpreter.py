@@ -51,7 +51,10 @@ _PLANE_NAME = {170: "XY", 180: "ZX", 190: "YZ"}
 _OFFSET_LETTERS = "IJK"
 _STOP_EVENTS = {0: "program_stop", 1: "optional_stop", 60: "pallet_change"}
 _FAST_WORDS = frozenset("XYZABCF")
-_NUM = r"([-+]?(?:\d+\.?\d*|\.\d+))"
+_NUM = r"([-+]?+[0-9.]++)"
+"""A number in the fast lane: digits and dots, taken possessively (a tenth faster than
+spelling out the decimal forms); what float() then refuses ('1.2.3', '.') leaves the
+fast lane for the reader, which reports it."""
 _FAST_LINE = re.compile(
     rf"(?:G0*([0-3])(?![0-9.]))?(?:X{_NUM})?(?:Y{_NUM})?(?:Z{_NUM})?(?:A{_NUM})?(?:B{_NUM})?"
     rf"(?:C{_NUM})?(?:I{_NUM})?(?:J{_NUM})?(?:F{_NUM})?"
@@ -165,7 +168,10 @@ class Interpreter:
                 m = fast_line(code.rstrip())
                 if m is not None and m.end() > 0:
                     self._started = True
-                    move = fast(m, line_no)
+                    try:
+                        move = fast(m, line_no)
+                    except ValueError:  # not a number after all
+                        move = None
                     if move is not None:
                         if move is not _NOTHING:
                             yield move
