@@ -52,21 +52,36 @@ def test_reader_accepts_what_real_files_contain():
     assert motions(text)[1].feed == 318.0
 
 
-def test_nothing_after_m2_runs_and_is_not_even_read():
+def test_nothing_after_m2_runs_or_fails_and_reading_ahead_is_bounded(tmp_path):
+    """Lines after M2 are never run: not G-code, nor a binary tail with NUL bytes (which
+    fails anywhere before M2); lines are read at most one chunk ahead of the one run."""
+    from postproc.gcode.interpreter import LEX_CHUNK
+
     read = []
 
     def lines():
-        for text in ["G0 X1\n", "M2\n", "this is not G-code at all\n", "G0 X5\n"]:
+        for text in ["G0 X1\n", "M2\n", "this is not G-code at all\n", "G0 X5\n"] * LEX_CHUNK:
             read.append(text)
             yield text
 
     out = list(Interpreter().run(lines()))
     assert [m.kind for m in out] == ["rapid", "event"]
     assert out[1].name == "program_end"
-    assert len(read) == 2
+    assert len(read) <= LEX_CHUNK
+    prog = tmp_path / "tail.ngc"
+    prog.write_bytes(b"G0 X1\nM2\n" + b"\x00\x01binary\n" * (3 * LEX_CHUNK))
+    assert [m.kind for m in parse_file(prog)] == ["rapid", "event"]
+    prog.write_bytes(b"G0 X1\n" * 5 + b"\x00\x01binary\nM2\n")
+    seen = []
+    with pytest.raises(GCodeError, match="NUL character") as err:
+        seen.extend(parse_file(prog))
+    assert len(seen) == 5 and err.value.line == 6  # the moves before it came first
 
 
 def test_streaming_reads_lazily():
+    """An endless program yields its moves as they are read, a bounded chunk ahead."""
+    from postproc.gcode.interpreter import LEX_CHUNK
+
     read = 0
 
     def endless():
@@ -76,8 +91,8 @@ def test_streaming_reads_lazily():
             yield f"G1 X{read % 50} F100\n"
 
     it = Interpreter().run(endless())
-    first = [next(it) for _ in range(1000)]
-    assert len(first) == 1000 and read <= 1001
+    first = [next(it) for _ in range(3000)]
+    assert len(first) == 3000 and read <= 3000 + LEX_CHUNK
 
 
 def test_message_and_block_delete():

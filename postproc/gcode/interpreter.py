@@ -14,7 +14,6 @@ in mm (X, Y, Z) and deg (A, B, C).
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Iterable, Iterator, Mapping
 
 from ..canon import (
@@ -42,7 +41,8 @@ from .codes import (
     g_name,
 )
 from .errors import GCodeError, GCodeWarning
-from .reader import MAX_LINE, Block, Reader, word_column
+from .lexer import lex
+from .reader import Block, Reader, word_column
 
 AXES = "XYZABC"
 _PLANE_AXES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
@@ -51,16 +51,8 @@ _PLANE_NAME = {170: "XY", 180: "ZX", 190: "YZ"}
 _OFFSET_LETTERS = "IJK"
 _STOP_EVENTS = {0: "program_stop", 1: "optional_stop", 60: "pallet_change"}
 _FAST_WORDS = frozenset("XYZABCF")
-_NUM = r"([-+]?+[0-9.]++)"
-"""A number in the fast lane: digits and dots, taken possessively (a tenth faster than
-spelling out the decimal forms); what float() then refuses ('1.2.3', '.') leaves the
-fast lane for the reader, which reports it."""
-_FAST_LINE = re.compile(
-    rf"(?:G0*([0-3])(?![0-9.]))?(?:X{_NUM})?(?:Y{_NUM})?(?:Z{_NUM})?(?:A{_NUM})?(?:B{_NUM})?"
-    rf"(?:C{_NUM})?(?:I{_NUM})?(?:J{_NUM})?(?:F{_NUM})?"
-)
-"""The common CAM line (G0-G3, axis words, I, J, F in this order) read in one step."""
-_PLAIN_LINE = re.compile(r"[^0-9A-Za-z.+\- \t\r\n]")
+LEX_CHUNK = 1024
+"""Lines read and lexed at a time."""
 _NOTHING = Move(0, (0.0,) * 6)
 """Fast-lane answer for a line that is fine but makes no move (e.g. ``F300`` alone)."""
 
@@ -147,54 +139,50 @@ class Interpreter:
     # -- running --------------------------------------------------------------
 
     def run(self, lines: Iterable[str]) -> Iterator[Move]:
-        """Canonical moves of the program text, lazily: one line read at a time.
+        """Canonical moves of the program text, lazily: a chunk of lines read at a time.
 
-        Plain motion lines take a fast lane (one regular expression, no block
+        Plain motion lines take a fast lane (lexed by :mod:`.lexer`, no block
         object); anything else, and anything the fast lane is unsure of, goes
         through the reader and the full block executor, which own every error.
         """
         read = self.reader.read
         execute = self.execute
         fast = self._fast_lane
-        fast_line = _FAST_LINE.fullmatch
-        plain = _PLAIN_LINE.search
         percent = None
         line_no = 0
-        for line_no, text in enumerate(lines, 1):
-            if plain(text) is None and len(text) <= MAX_LINE:
-                code = text.upper()
-                if " " in code or "\t" in code:
-                    code = code.replace(" ", "").replace("\t", "")
-                m = fast_line(code.rstrip())
-                if m is not None and m.end() > 0:
+        for chunk, failure in _chunks(lines, LEX_CHUNK):
+            plain, gword, values = lex(chunk)
+            for k, text in enumerate(chunk):
+                line_no += 1
+                if plain[k]:
                     self._started = True
-                    try:
-                        move = fast(m, line_no)
-                    except ValueError:  # not a number after all
-                        move = None
+                    move = fast(gword[k], values[k], line_no)
                     if move is not None:
                         if move is not _NOTHING:
                             yield move
                         continue
-            raw = text.rstrip("\r\n")
-            if raw.lstrip().startswith("%"):
-                if percent is None and not self._started:
-                    percent = True
+                raw = text.rstrip("\r\n")
+                if raw.lstrip().startswith("%"):
+                    if percent is None and not self._started:
+                        percent = True
+                        continue
+                    if percent:
+                        return
+                    raise self.reader.error(
+                        "'%' is only allowed on the first line and to close a program opened "
+                        "with it",
+                        line_no,
+                        raw.index("%") + 1,
+                    )
+                block = read(raw, line_no)
+                if block is None:
                     continue
-                if percent:
+                self._started = True
+                yield from execute(block)
+                if self.ended:
                     return
-                raise self.reader.error(
-                    "'%' is only allowed on the first line and to close a program opened with it",
-                    line_no,
-                    raw.index("%") + 1,
-                )
-            block = read(raw, line_no)
-            if block is None:
-                continue
-            self._started = True
-            yield from execute(block)
-            if self.ended:
-                return
+            if failure is not None:
+                raise failure
         if percent:
             self.warn(GCodeWarning("file ended with no closing '%'", self.source, line_no))
         else:
@@ -202,44 +190,45 @@ class Interpreter:
                 GCodeWarning("file ended with no program end (M2 or M30)", self.source, line_no)
             )
 
-    def _fast_lane(self, m: re.Match[str], line: int) -> Move | None:
+    def _fast_lane(self, g: int, v: list[float], line: int) -> Move | None:
         """The move of a plain motion line, or None to send the line the full way.
 
-        Only the happy path is handled here, and no state changes before the
+        ``g`` is its G word's digit (−1: none), ``v`` its X Y Z A B C I J F (NaN where
+        absent). Only the happy path is handled here, and no state changes before the
         move is known to be good, so the full path can redo the line from scratch.
         """
-        g, x, y, z, a, b, c, i, j, f = m.groups()
-        if self.inverse_time or (f is not None and f[0] == "-"):
+        x, y, z, a, b, c, i, j, f = v
+        if self.inverse_time:
             return None
-        if x is None and y is None and z is None and a is None and b is None and c is None:
-            if i is not None or j is not None or g is not None:
+        if x != x and y != y and z != z and a != a and b != b and c != c:  # NaN: absent
+            if i == i or j == j or g >= 0:
                 return None
-            self.feed = float(f)  # type: ignore[arg-type]  # the line is F alone
+            self.feed = f  # the line is F alone
             return _NOTHING
-        motion = self.motion if g is None else int(g) * 10
+        motion = self.motion if g < 0 else g * 10
         if motion is None or motion > 30:
             return None
-        feed = self.feed if f is None else float(f)
+        feed = self.feed if f != f else f
         t = list(self.p)
         if self.absolute:
-            if x is not None:
-                t[0] = float(x)
-            if y is not None:
-                t[1] = float(y)
-            if z is not None:
-                t[2] = float(z)
-            if a is not None:
-                t[3] = float(a)
-            if b is not None:
-                t[4] = float(b)
-            if c is not None:
-                t[5] = float(c)
+            if x == x:
+                t[0] = x
+            if y == y:
+                t[1] = y
+            if z == z:
+                t[2] = z
+            if a == a:
+                t[3] = a
+            if b == b:
+                t[4] = b
+            if c == c:
+                t[5] = c
         else:
-            for k, v in ((0, x), (1, y), (2, z), (3, a), (4, b), (5, c)):
-                if v is not None:
-                    t[k] += float(v)
+            for k in range(6):
+                if v[k] == v[k]:
+                    t[k] += v[k]
         if motion < 20:
-            if i is not None or j is not None:
+            if i == i or j == j:
                 return None
             if motion == 0:
                 move: Move = Rapid(line, self.machine(t), self.path)
@@ -248,11 +237,11 @@ class Interpreter:
             else:
                 move = Feed(line, self.machine(t), feed * self.scale, None, self.path)
         else:
-            if self.plane != 170 or (i is None and j is None) or feed <= 0:
+            if self.plane != 170 or (i != i and j != j) or feed <= 0:
                 return None
             p = self.p
-            ci = float(i) if i is not None else 0.0
-            cj = float(j) if j is not None else 0.0
+            ci = i if i == i else 0.0
+            cj = j if j == j else 0.0
             center = (ci, cj) if self.arc_absolute else (p[0] + ci, p[1] + cj)
             try:
                 arcs.center_from_offsets(
@@ -880,3 +869,24 @@ def _has_axes(w: dict[str, float]) -> bool:
 
 def _first_axis(w: dict[str, float]) -> str | None:
     return next((letter for letter in AXES if letter in w), None)
+
+
+def _chunks(lines: Iterable[str], size: int) -> Iterator[tuple[list[str], GCodeError | None]]:
+    """The lines in lists of ``size``, each with the error that reading on raised (None
+    if none), so the lines before a bad one are still run first, as one at a time."""
+    it = iter(lines)
+    while True:
+        chunk: list[str] = []
+        try:
+            for text in it:
+                chunk.append(text)
+                if len(chunk) == size:
+                    break
+        except GCodeError as exc:
+            yield chunk, exc
+            return
+        if not chunk:
+            return
+        yield chunk, None
+        if len(chunk) < size:
+            return

@@ -1,0 +1,143 @@
+"""The interpreter's fast lane, read: plain motion lines lexed a chunk at a time, compiled.
+
+Nine lines in ten of a CAM program are plain motion (``G1 X12.3456 Y-3.21 F1200``):
+an optional G0-G3 and then X Y Z A B C I J F, each at most once and in that order.
+Such a line goes straight to the motion it names; every other line goes the full
+way (the reader and the block executor), which owns every error. This module
+decides which lines are plain and reads their numbers, for a chunk of lines in one
+compiled pass (in Python, the test and the conversions were 4 us a line, half of
+the interpreter's time).
+
+A line is plain exactly when, upper-cased and with spaces and tabs removed, it is
+non-empty, at most ``MAX_LINE`` characters long before that, made of letters,
+digits, ``. + -`` and a trailing line end, and of the form above; a G word is
+``G`` then zeros then one digit 0-3; a number is ``[-+]`` then digits and dots.
+Its numbers must also be read here to the same double as Python's ``float``:
+digits and at most one dot, a significand below 2^53 and at most 22 decimals, so
+that one correctly rounded division by an exact power of ten gives the correctly
+rounded value (Clinger's fast path). A line with any other number (an exponent's
+worth of digits, ``1.2.3``, a lone dot) and a line with a negative feed are not
+plain: the full way reads it, or reports it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..compiled import compiled
+from .reader import MAX_LINE
+
+WORDS = "XYZABCIJF"
+"""The value words of a plain line, in the order they must come in."""
+
+_WORD_SLOT = np.full(128, -1, np.int64)
+for _k, _w in enumerate(WORDS):
+    _WORD_SLOT[ord(_w)] = _k
+_POW10 = np.array([10.0**k for k in range(23)])
+"""10^0..10^22: each exactly a double."""
+_EXACT = 1 << 53
+
+
+@compiled(inline="always")
+def _plain(code, m, slot_of, pow10, g_out, vals, k):  # pragma: no cover - compiled
+    """Line code[:m] (upper case, no blanks): 1 with its G word and values, else 0."""
+    pos = 0
+    if code[0] == 71:  # G: zeros, then the motion digit, then no more digits or dots
+        q = 1
+        while q < m and (48 <= code[q] <= 57 or code[q] == 46):
+            q += 1
+        if q == 1 or code[q - 1] < 48 or code[q - 1] > 51:
+            return 0
+        for r in range(1, q - 1):
+            if code[r] != 48:
+                return 0
+        g_out[k] = code[q - 1] - 48
+        pos = q
+    nxt = 0
+    while pos < m:
+        ch = code[pos]
+        slot = slot_of[ch] if ch < 128 else -1
+        if slot < nxt:  # not a value word, or out of order, or repeated
+            return 0
+        nxt = slot + 1
+        pos += 1
+        neg = False
+        if pos < m and (code[pos] == 45 or code[pos] == 43):
+            neg = code[pos] == 45
+            pos += 1
+        mant = 0
+        decimals = 0
+        digits = 0
+        dots = 0
+        while pos < m and (48 <= code[pos] <= 57 or code[pos] == 46):
+            if code[pos] == 46:
+                dots += 1
+            else:
+                digits += 1
+                if mant < _EXACT:
+                    mant = mant * 10 + (code[pos] - 48)
+                if dots:
+                    decimals += 1
+            pos += 1
+        if digits == 0 or dots > 1 or mant >= _EXACT or decimals > 22:
+            return 0
+        if neg and slot == 8:  # a negative feed: the full way reports it
+            return 0
+        v = mant / pow10[decimals]
+        vals[k, slot] = -v if neg else v
+    return 1
+
+
+@compiled()
+def _lex(buf, ends, max_line, slot_of, pow10, plain, g_out, vals):  # pragma: no cover
+    """Lines buf[ends[k-1]:ends[k]]: plain[k], and for plain lines g_out[k] (−1: no G
+    word) and vals[k] (X Y Z A B C I J F, NaN where absent)."""
+    code = np.empty(max_line, np.uint8)
+    start = 0
+    for k in range(len(ends)):
+        end = ends[k]
+        plain[k] = 0
+        g_out[k] = -1
+        vals[k, :] = np.nan
+        if end - start <= max_line:
+            m = 0
+            ok = True
+            for p in range(start, end):
+                ch = buf[p]
+                if ch == 32 or ch == 9:
+                    continue
+                if 97 <= ch <= 122:
+                    ch -= 32
+                elif not (
+                    48 <= ch <= 57
+                    or 65 <= ch <= 90
+                    or ch == 46
+                    or ch == 43
+                    or ch == 45
+                    or ch == 13
+                    or ch == 10
+                ):
+                    ok = False
+                    break
+                code[m] = ch
+                m += 1
+            while m > 0 and (code[m - 1] == 13 or code[m - 1] == 10):
+                m -= 1
+            if ok and m > 0:
+                plain[k] = _plain(code, m, slot_of, pow10, g_out, vals, k)
+        start = end
+
+
+def lex(lines: list[str]) -> tuple[list[int], list[int], list[list[float]]]:
+    """For each line: 1 if plain (else 0), its G word's digit (−1: none) and its values
+    (X Y Z A B C I J F, NaN where absent), as lists for the interpreter's loop."""
+    n = len(lines)
+    ends = np.cumsum(np.fromiter(map(len, lines), np.int64, n))
+    # latin-1 keeps one byte a character, so the ends hold; any other character
+    # becomes '?', which no plain line contains
+    buf = np.frombuffer("".join(lines).encode("latin-1", "replace"), np.uint8)
+    plain = np.empty(n, np.int8)
+    g = np.empty(n, np.int8)
+    vals = np.empty((n, len(WORDS)))
+    _lex(buf, ends, MAX_LINE, _WORD_SLOT, _POW10, plain, g, vals)
+    return plain.tolist(), g.tolist(), vals.tolist()
