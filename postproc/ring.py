@@ -20,17 +20,28 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-Layout = Mapping[str, tuple[tuple[int, ...], type]]
-"""Field name → (shape of one row, dtype)."""
+Layout = Mapping[str, tuple[tuple[int | None, ...], type]]
+"""Field name → (shape, dtype). The shape is that of one row (``(6,)``: blocks of
+shape (rows, 6)), or names the rows axis with None (``(12, None)``: blocks of shape
+(12, rows), component-major, as the kinematics kernels lay out their arrays)."""
 
 
 @dataclass(frozen=True)
 class _Field:
     name: str
-    shape: tuple[int, ...]
+    shape: tuple[int | None, ...]
+    """With None at the rows axis."""
     dtype: np.dtype
     offset: int
     """Bytes from the start of a slot."""
+
+    @property
+    def axis(self) -> int:
+        return self.shape.index(None)
+
+    def of(self, n: int) -> tuple[int, ...]:
+        """The shape of a block of n rows."""
+        return tuple(n if d is None else d for d in self.shape)
 
 
 class Ring:
@@ -48,9 +59,10 @@ class Ring:
         size = 0
         for name, (shape, dtype) in layout.items():
             dt = np.dtype(dtype)
+            full = tuple(shape) if None in shape else (None, *shape)
             size = -(-size // 64) * 64  # each field on a cache line
-            self._fields.append(_Field(name, tuple(shape), dt, size))
-            size += rows * int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+            self._fields.append(_Field(name, full, dt, size))
+            size += int(np.prod(self._fields[-1].of(rows), dtype=np.int64)) * dt.itemsize
         self.slot_bytes = -(-size // 64) * 64
         self._shm = shared_memory.SharedMemory(create=True, size=max(1, slots * self.slot_bytes))
         self._owner = os.getpid()
@@ -70,25 +82,25 @@ class Ring:
 
     def _views(self, slot: int, n: int) -> dict[str, NDArray]:
         base = slot * self.slot_bytes
-        return {
-            f.name: np.ndarray(
-                (n, *f.shape), dtype=f.dtype, buffer=self._shm.buf, offset=base + f.offset
-            )
-            for f in self._fields
-        }
+        views = {}
+        for f in self._fields:
+            whole = np.ndarray(f.of(self.rows), f.dtype, self._shm.buf, base + f.offset)
+            views[f.name] = whole[(slice(None),) * f.axis + (slice(0, n),)]
+        return views
 
     def put(self, arrays: Mapping[str, NDArray], waiting: Callable[[], None]) -> tuple[int, int]:
         """Copy a block (every field, each with the same number of rows) into the next
         slot, once it is free; (slot, rows) to send the reader. ``waiting`` is called
         every second while no slot is free: it raises to give up (the peer is gone)."""
-        n = len(arrays[self._fields[0].name])
+        first = self._fields[0]
+        n = arrays[first.name].shape[first.axis]
         if n > self.rows:
             raise ValueError(f"a block of {n} rows does not fit a ring slot of {self.rows}")
         for f in self._fields:
             a = arrays[f.name]
-            if a.shape != (n, *f.shape) or a.dtype != f.dtype:
+            if a.shape != f.of(n) or a.dtype != f.dtype:
                 raise ValueError(
-                    f"ring field {f.name}: {a.dtype} {a.shape}, not {f.dtype} {(n, *f.shape)}"
+                    f"ring field {f.name}: {a.dtype} {a.shape}, not {f.dtype} {f.of(n)}"
                 )
         while not self.free.acquire(timeout=1.0):
             waiting()
@@ -99,7 +111,8 @@ class Ring:
         return slot, n
 
     def take(self, slot: int, n: int) -> dict[str, NDArray]:
-        """A copy of the block in ``slot`` (``n`` rows); the slot is free again."""
+        """A copy of the block in ``slot`` (``n`` rows), each field contiguous; the slot
+        is free again."""
         out = {name: v.copy() for name, v in self._views(slot, n).items()}
         self.free.release()
         return out

@@ -74,12 +74,22 @@ def test_pieces_cross_the_ring_whole(paper, method):
         shared_memory.SharedMemory(name=name)
 
 
-LAYOUT = {"t": ((), np.float64), "line": ((), np.int64), "pos": ((6,), np.float64)}
+LAYOUT = {
+    "t": ((), np.float64),
+    "line": ((), np.int64),
+    "pos": ((6,), np.float64),
+    "feats": ((3, None), np.float64),  # component-major: (3, rows)
+}
 
 
 def _block(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
-    return {"t": rng.random(n), "line": rng.integers(0, 1 << 40, n), "pos": rng.random((n, 6))}
+    return {
+        "t": rng.random(n),
+        "line": rng.integers(0, 1 << 40, n),
+        "pos": rng.random((n, 6)),
+        "feats": rng.random((3, n)),
+    }
 
 
 def test_blocks_come_back_in_turn_and_slots_are_reused():
@@ -95,7 +105,7 @@ def test_blocks_come_back_in_turn_and_slots_are_reused():
             back = ring.take(slot, rows)
             for k in LAYOUT:
                 np.testing.assert_array_equal(back[k], blk[k], err_msg=k)
-                assert back[k].dtype == blk[k].dtype
+                assert back[k].dtype == blk[k].dtype and back[k].flags.c_contiguous
     finally:
         ring.close()
 
@@ -108,7 +118,13 @@ def test_a_block_that_does_not_fit_the_layout_is_refused_before_taking_a_slot():
         bad_shape = {**_block(4), "pos": np.zeros((4, 5))}
         bad_dtype = {**_block(4), "line": np.zeros(4, np.float64)}
         short_field = {**_block(4), "pos": np.zeros((3, 6))}
-        for blk, field in [(bad_shape, "pos"), (bad_dtype, "line"), (short_field, "pos")]:
+        rows_first = {**_block(4), "feats": np.zeros((4, 3))}  # not component-major
+        for blk, field in [
+            (bad_shape, "pos"),
+            (bad_dtype, "line"),
+            (short_field, "pos"),
+            (rows_first, "feats"),
+        ]:
             with pytest.raises(ValueError, match=f"ring field {field}"):
                 ring.put(blk, lambda: None)
         with pytest.raises(ValueError, match="11 rows does not fit a ring slot of 10"):
