@@ -57,17 +57,29 @@ def poses(machine: Machine, feats: NDArray[np.float64]) -> NDArray[np.float64]:
     Pitch is in [-90, 90]; at ±90 (gimbal lock) roll is 0 and yaw carries the turn.
     """
     out = np.empty((6, feats.shape[1]))
-    _pose_rows(np.ascontiguousarray(feats), out)
+    f = np.ascontiguousarray(feats)
+    _pose_rows(f, f.view(np.int64), out)
     return out
 
 
 @compiled()
-def _pose_rows(f, out):  # pragma: no cover - compiled
+def _pose_rows(f, bits, out):  # pragma: no cover - compiled
+    """Angles copied from the sample before where its rotation is bit for bit the same."""
     k = 180.0 / math.pi
     for j in range(f.shape[1]):
-        roll, pitch, yaw = euler_of(f[0, j], f[1, j], f[3, j], f[4, j], f[6, j], f[7, j], f[8, j])
         out[0, j], out[1, j], out[2, j] = f[9, j], f[10, j], f[11, j]
-        out[3, j], out[4, j], out[5, j] = roll * k, pitch * k, yaw * k
+        same = j > 0
+        q = 0
+        while same and q < 9:
+            same = bits[q, j] == bits[q, j - 1]
+            q += 1
+        if same:
+            out[3, j], out[4, j], out[5, j] = out[3, j - 1], out[4, j - 1], out[5, j - 1]
+        else:
+            roll, pitch, yaw = euler_of(
+                f[0, j], f[1, j], f[3, j], f[4, j], f[6, j], f[7, j], f[8, j]
+            )
+            out[3, j], out[4, j], out[5, j] = roll * k, pitch * k, yaw * k
 
 
 def home_position(machine: Machine) -> NDArray[np.float64]:

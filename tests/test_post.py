@@ -45,6 +45,22 @@ def test_pose_mapping_matches_hand_computation(paper):
     np.testing.assert_allclose(tool_point, np.broadcast_to(tip, tool_point.shape), atol=1e-9)
 
 
+def test_poses_reuse_a_repeated_rotation_exactly(paper):
+    """Angles copied from the sample before where the rotation repeats (runs of equal
+    A/B/C, as in a 3-axis program) are those computed for each sample alone, bit for
+    bit, signed zeros and gimbal lock included."""
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-30, 30, (600, 6))
+    pos[:, 3:] = np.repeat(rng.uniform(-40, 40, (60, 3)), 10, axis=0)
+    pos[100:130, 3:] = 0.0
+    pos[110:120, 3:] = -0.0
+    pos[200:220, 4] = 90.0  # pitch at gimbal lock
+    feats = posemap.features(paper, pos)
+    block = posemap.poses(paper, feats)
+    alone = np.column_stack([posemap.poses(paper, feats[:, j : j + 1]) for j in range(600)])
+    assert block.tobytes() == alone.tobytes()
+
+
 def test_start_is_the_home_pose(paper):
     np.testing.assert_allclose(posemap.home_position(paper), [0, 0, 50, 0, 0, 0])
     _, f = run_job(paper, "G4 P0.01\nM2\n")
