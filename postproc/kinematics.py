@@ -62,27 +62,22 @@ def _ik_tables(machine: Machine) -> tuple[NDArray[np.float64], NDArray[np.float6
 
 
 def inverse(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
-    """Leg lengths (N, 6) in mm for poses (N, 6); the exact closed form of paper eq 5."""
+    """Leg lengths (N, 6) in mm for poses (N, 6): |T + R·P_i − B_i| (paper eq 5).
+
+    Each sample is computed alone in one compiled pass per chunk, so a pose gives the
+    same bits in any batch (a matrix product through BLAS did not: its blocking
+    depends on the batch's length, and one length in a thousand came out an ulp off).
+    """
     p = _as_poses(poses)
-    M, b = _ik_tables(machine)
     n_all = len(p)
     out = np.empty((n_all, 6))
     F = np.empty((12, CHUNK))
-    G = np.empty((18, CHUNK))
-    S = np.empty((6, CHUNK))
     for start in range(0, n_all, CHUNK):
         block = p[start : start + CHUNK]
         n = len(block)
-        f, g, s = F[:, :n], G[:, :n], S[:, :n]
         rotation_entries(np.radians(block[:, 3:].T), F)
-        f[9:] = block[:, :3].T
-        np.matmul(M, f, out=g)
-        g -= b[:, None]
-        g *= g
-        np.add(g[:6], g[6:12], out=s)
-        s += g[12:]
-        np.sqrt(s, out=s)
-        out[start : start + n] = s.T
+        F[9:, :n] = block[:, :3].T
+        out[start : start + n] = leg_lengths(machine, F[:, :n]).T
     return out
 
 
