@@ -33,19 +33,18 @@ def parse_file(path: str | PathLike[str], **options: Any) -> Iterator[Move]:
         handle = open(path, encoding="utf-8", errors="replace", newline="")  # noqa: SIM115
     except OSError as exc:
         raise GCodeError(f"cannot open program: {exc.strerror}", source) from None
-    return Interpreter(source, **options).run(_lines(handle, source))
+    return Interpreter(source, **options).run(_lines(handle))
 
 
-def _lines(handle: TextIO, source: str) -> Iterator[str]:
+def _lines(handle: TextIO) -> Iterator[str]:
     """Lines of an open program, closed when done; bad UTF-8 becomes U+FFFD (comments only);
-    a UTF-8 byte-order mark (as some Windows editors write) is not part of the program."""
+    a UTF-8 byte-order mark (as some Windows editors write) is not part of the program.
+    (A NUL byte, the sign of a binary file, is the reader's to report, at its line.)"""
     with handle:
-        for line_no, line in enumerate(handle, 1):
-            if line_no == 1 and line.startswith("\ufeff"):
-                line = line[1:]
-            if "\0" in line:
-                raise GCodeError("NUL character in program (a binary file?)", source, line_no)
-            yield line
+        first = handle.readline()
+        if first:
+            yield first.removeprefix("\ufeff")
+            yield from handle
 
 
 def read_var_file(path: str | PathLike[str]) -> dict[int, float]:

@@ -15,6 +15,7 @@ in mm (X, Y, Z) and deg (A, B, C).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Mapping
+from itertools import islice
 
 from ..canon import (
     BLEND,
@@ -150,13 +151,12 @@ class Interpreter:
         fast = self._fast_lane
         percent = None
         line_no = 0
-        for chunk, failure in _chunks(lines, LEX_CHUNK):
-            plain, gword, values = lex(chunk)
-            for k, text in enumerate(chunk):
+        for chunk in _chunks(lines, LEX_CHUNK):
+            for text, plain, g, values in zip(chunk, *lex(chunk), strict=True):
                 line_no += 1
-                if plain[k]:
+                if plain:
                     self._started = True
-                    move = fast(gword[k], values[k], line_no)
+                    move = fast(g, values, line_no)
                     if move is not None:
                         if move is not _NOTHING:
                             yield move
@@ -181,8 +181,6 @@ class Interpreter:
                 yield from execute(block)
                 if self.ended:
                     return
-            if failure is not None:
-                raise failure
         if percent:
             self.warn(GCodeWarning("file ended with no closing '%'", self.source, line_no))
         else:
@@ -871,22 +869,8 @@ def _first_axis(w: dict[str, float]) -> str | None:
     return next((letter for letter in AXES if letter in w), None)
 
 
-def _chunks(lines: Iterable[str], size: int) -> Iterator[tuple[list[str], GCodeError | None]]:
-    """The lines in lists of ``size``, each with the error that reading on raised (None
-    if none), so the lines before a bad one are still run first, as one at a time."""
+def _chunks(lines: Iterable[str], size: int) -> Iterator[list[str]]:
+    """The lines in lists of ``size`` (the last one shorter)."""
     it = iter(lines)
-    while True:
-        chunk: list[str] = []
-        try:
-            for text in it:
-                chunk.append(text)
-                if len(chunk) == size:
-                    break
-        except GCodeError as exc:
-            yield chunk, exc
-            return
-        if not chunk:
-            return
-        yield chunk, None
-        if len(chunk) < size:
-            return
+    while chunk := list(islice(it, size)):
+        yield chunk

@@ -81,6 +81,8 @@ class Reader:
 
     def read(self, raw: str, line: int) -> Block | None:
         """Parse one line (without its newline); None for a line with nothing to do."""
+        if "\0" in raw:
+            raise self.error("NUL character in program (a binary file?)", line, raw.index("\0") + 1)
         if len(raw) > MAX_LINE:
             raise self.error(f"Command too long (over {MAX_LINE} characters)", line, MAX_LINE + 1)
         if _PLAIN.search(raw) is None:
