@@ -156,3 +156,29 @@ def test_a_full_ring_asks_waiting_and_gives_up_when_it_raises():
         assert len(calls) == 2
     finally:
         ring.close()
+
+
+def test_a_block_of_pieces_never_outgrows_a_ring_slot(paper):
+    """Programs whose every corner blends, of lengths about the path buffer and its
+    multiples, arcs and dwells among the lines: no block has more pieces than a slot
+    holds, and the fullest come near it (so the bound is the one that matters)."""
+    from postproc.path import BUFFER
+
+    start = tuple(posemap.home_position(paper))
+    fullest = 0
+    for n in (BUFFER - 1, BUFFER, BUFFER + 1, 2 * BUFFER + 3):
+        lines = ["G21 G90 G64 P0.05", "G1 X0 Y0 Z48 F900"]
+        for i in range(n):
+            x, y = 5 * (i % 2), 0.5 * i % 40
+            if i % 97 == 5:
+                lines.append(f"G2 X{x:.3f} Y{y:.3f} R20")
+            elif i % 501 == 7:
+                lines.append("G4 P0.1")
+            else:
+                lines.append(f"G1 X{x:.3f} Y{y:.3f}")
+        text = "\n".join([*lines, "M2"]) + "\n"
+        moves = Program(text, True, "zigzag").placed_moves(start)
+        for pc, _ in path_blocks(moves, Limits.of(paper), start):
+            if pc is not None:
+                fullest = max(fullest, len(pc))
+    assert BLOCK_PIECES * 0.99 < fullest <= BLOCK_PIECES, fullest
