@@ -269,6 +269,10 @@ class _InlineChecks(_Checks):
         pose = posemap.poses(self.m, feats)
         return self.checker.update(t, line, pose, feats), pose
 
+    def take_mapped(self, t, line, pose, feats) -> None:
+        """Check a block whose poses (6, n) and features (12, n) are already known."""
+        self.checker.update(t, line, pose, feats)
+
     def finish(self):
         ck = self.checker
         return ck.finish(), ck.stats, ck.limits
@@ -296,15 +300,15 @@ def _worker(inbox, outbox, ring: Ring, m: Machine, dt: float) -> None:
     # 7.0 s for 300 k lines)
     threadpool_limits(1)
     keep_freed_memory()
-    checker = Checker(m, dt)
+    checks = _InlineChecks(m, dt)
     try:
         while True:
             item = inbox.recv()
             if item is None:
                 break
             b = ring.take(*item)
-            checker.update(b["t"], b["line"], b["pose"], b["feats"])
-        outbox.send(("ok", (checker.finish(), checker.stats, checker.limits)))
+            checks.take_mapped(b["t"], b["line"], b["pose"], b["feats"])
+        outbox.send(("ok", checks.finish()))
     except BaseException as exc:  # report, never hang the parent
         import traceback
 
