@@ -85,6 +85,7 @@ def run(rate: float, seconds: float, loop_name: str) -> None:
     print(
         f"{rate:6.0f} Hz, {seconds:g} s, {loop_name} drives: {stats.cycles:,} cycles, on time "
         f"{100 * stats.on_time_share:.2f} %, jitter p99 {stats.jitter_p99_ms:.3f} ms, "
+        f"response p99 {stats.response_p99_ms:.3f} ms, "
         f"CPU {100 * used / wall:.0f} % of one core, {frames:,.0f} frames/s"
     )
 

@@ -19,7 +19,8 @@ from numpy.typing import NDArray
 
 from postproc.canbus import protocol as p
 from postproc.canbus.bus import BusConfig, open_bus
-from postproc.canbus.master import CycleStats, Master, MasterConfig, StreamError
+from postproc.canbus.cycle_stats import CycleStats
+from postproc.canbus.master import Master, MasterConfig, StreamError
 from postproc.machine import Machine
 from postproc.pipeline import Options, checked_job
 from postproc.tracking import Tracker, stream_tracked

@@ -159,6 +159,6 @@ def _stream(args: argparse.Namespace) -> int:
     print(
         f"{args.program}: streamed {s['cycles']:,} cycles at {1000 / s['period_ms']:g} Hz; "
         f"late {s['late_cycles']} ({100 * (1 - s['on_time_share']):.2f} %), "
-        f"jitter p99 {s['jitter_p99_ms']:.3f} ms"
+        f"jitter p99 {s['jitter_p99_ms']:.3f} ms, response p99 {s['response_p99_ms']:.3f} ms"
     )
     return 0

@@ -22,7 +22,7 @@ from postproc import kinematics as kin
 from postproc import machine as machine_mod
 from postproc.canbus import dbc
 from postproc.canbus import protocol as p
-from postproc.canbus.master import Master, MasterConfig, Setpoints, StreamError
+from postproc.canbus.master import SYNCS_KEPT, Master, MasterConfig, Setpoints, StreamError
 
 from .service_server import free_port
 
@@ -245,6 +245,32 @@ def test_heartbeat_loss_stops_the_stream(rig):
     assert [cw for cw, _ in rig.rpdos()[-6:]] == [p.CW_QUICK_STOP] * 6
 
 
+def test_a_dead_drive_is_heard_as_such_by_a_master_running_behind():
+    """Periodic SYNC: silence is judged on the bus's clock. A master whose listener ran
+    behind (a busy host) handles a dead drive's last heartbeat and the SYNCs after it
+    all at once; the drive's silence on the bus still reads as a lost heartbeat after
+    three periods, before the missing-answer rule (four periods) would speak."""
+    bus = can.Bus(interface="virtual", channel=f"t-{uuid.uuid4().hex[:8]}")
+    try:
+        cycle = 0.004
+        m = Master(bus, M, MasterConfig(periodic_sync=True, heartbeat_ms=20), cycle_s=cycle)
+        t0, dead = 1000.0, 10  # the drives answer SYNCs 0..9, their last heartbeat at t0
+        for nid in range(1, 7):
+            m._on_heartbeat(p.HEARTBEAT_BASE + nid, bytearray(b"\x05"), t0)
+        with pytest.raises(StreamError) as err:
+            for k in range(200):
+                m._on_sync(p.SYNC_ID, bytearray(), t0 + k * cycle)
+                if k < dead:
+                    for nid in range(1, 7):
+                        m._on_tpdo(p.TPDO1_BASE + nid, bytearray(p.pack_tpdo(0x0237, 0)), 0.0)
+                m._watch(k)
+        assert "heartbeat lost" in str(err.value), err.value
+        # the first SYNC more than three 20 ms periods after the last heartbeat
+        assert err.value.cycle == math.floor(3 * 0.020 / cycle) + 1
+    finally:
+        bus.shutdown()
+
+
 def test_dbc_is_derived_from_the_eds_and_decodes_the_stream(rig):
     assert p.dbc_path().read_text() == dbc.dbc_text().replace("\r\n", "\n")
     db = cantools.database.load_file(str(p.dbc_path()))
@@ -410,6 +436,22 @@ def test_periodic_sync_from_send_periodic():
         assert actual.shape == (100, 6) and np.all(np.diff(actual[:, 0]) >= 0)
         gaps = np.diff(master.sync_times)
         assert abs(float(np.median(gaps)) - M.cycle_s) < 0.002
+        assert stats.response.n == 99  # each SYNC but the last is answered by setpoints
+
+        def stalled():  # the next setpoints held up for 100 periods after row 20
+            for k, row in enumerate(targets):
+                if k == 21:
+                    time.sleep(100 * M.cycle_s)
+                yield row[None, :]
+
+        with Master(bus, M, MasterConfig(periodic_sync=True)) as master:
+            master.bring_up()
+            stats = master.stream(stalled())
+        # the setpoints after the stall answer SYNCs heard long before (more of them
+        # than the master keeps): late, and the response time says by how much
+        assert stats.cycles == 100 and stats.late_cycles >= 10
+        assert stats.response.quantile(1.0) >= 50 * M.cycle_s
+        assert len(master.sync_times) <= SYNCS_KEPT
     finally:
         for node in bank.nodes.values():
             node.nmt.stop_heartbeat()

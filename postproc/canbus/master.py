@@ -15,9 +15,9 @@ import contextlib
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import canopen
 import numpy as np
@@ -26,6 +26,11 @@ from numpy.typing import NDArray
 
 from ..machine import Machine
 from . import protocol as p
+from .cycle_stats import CycleStats
+
+SYNCS_KEPT = 64
+"""Periodic SYNC times the master keeps: a master more cycles behind than this counts
+its cycle late without reading the time (the memory stays bounded however long the job)."""
 
 
 def wait_until(due: float, spin_s: float) -> None:
@@ -85,35 +90,6 @@ class MasterConfig:
     period to go before the next SYNC (periodic SYNC: its timing is the BCM's)."""
 
 
-@dataclass
-class CycleStats:
-    """What the cycle clock did."""
-
-    period_s: float
-    cycles: int = 0
-    late_cycles: int = 0
-    offsets_s: list[float] = field(default_factory=list)
-
-    @property
-    def jitter_p99_ms(self) -> float:
-        if not self.offsets_s:
-            return 0.0
-        return float(np.percentile(np.abs(self.offsets_s), 99) * 1000.0)
-
-    @property
-    def on_time_share(self) -> float:
-        return 1.0 - self.late_cycles / self.cycles if self.cycles else 1.0
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "cycles": self.cycles,
-            "late_cycles": self.late_cycles,
-            "on_time_share": self.on_time_share,
-            "jitter_p99_ms": self.jitter_p99_ms,
-            "period_ms": self.period_s * 1000.0,
-        }
-
-
 class Setpoints:
     """Leg lengths (mm) to target counts, refusing anything outside the stroke."""
 
@@ -163,6 +139,7 @@ class Master:
         self.cond = threading.Condition()
         self.tpdo: dict[int, tuple[int, int, int]] = {}  # node -> (cycle, statusword, counts)
         self.heartbeat: dict[int, float] = {}
+        """Each node's latest heartbeat: its bus time with periodic SYNC, else when heard."""
         self.emcy: list[tuple[int, int]] = []
         self.cycle = -1
         self.recorded: list[list[int]] = []
@@ -170,7 +147,8 @@ class Master:
             self.cfg.missing_cycles, math.ceil(4 * self.cfg.heartbeat_ms / 1000.0 / self.cycle_s)
         )
         self.syncs = 0
-        self.sync_times: list[float] = []
+        self.sync_times: deque[float] = deque(maxlen=SYNCS_KEPT)
+        self._sync_sent = 0.0  # perf_counter time of the master's own latest SYNC
         self._start_counts = [0] * len(self.ids)
         self.commanded: dict[int, int] = {}  # node -> the last target sent to it (counts)
         self.record = False
@@ -220,8 +198,12 @@ class Master:
             self.cond.notify_all()
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """With periodic SYNC a heartbeat is timed on the bus's clock, like the SYNCs, so
+        that a master whose listener runs behind (a busy host) sees a dead drive's silence
+        as it is on the bus, not shortened by its own backlog."""
+        at = (timestamp or time.time()) if self.cfg.periodic_sync else time.monotonic()
         with self.cond:
-            self.heartbeat[can_id - p.HEARTBEAT_BASE] = time.monotonic()
+            self.heartbeat[can_id - p.HEARTBEAT_BASE] = at
 
     def _on_emcy(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) >= 2:
@@ -310,7 +292,8 @@ class Master:
                 import can
 
                 with self.cond:
-                    self.syncs, self.sync_times = 0, []
+                    self.syncs = 0
+                    self.sync_times.clear()
                 sync = can.Message(arbitration_id=p.SYNC_ID, is_extended_id=False, data=b"")
                 task = self.network.bus.send_periodic(sync, self.cycle_s)
             t0 = time.perf_counter()
@@ -318,8 +301,7 @@ class Master:
             for nxt in rows:
                 self._cycle(k, t0, stats)
                 self._send_targets(p.CW_ENABLE_OPERATION, nxt)
-                if self.cfg.periodic_sync:
-                    self._score_response(k, stats)
+                self._score_response(k, stats)
                 k += 1
             self._cycle(k, t0, stats)
         except StreamError as exc:
@@ -346,33 +328,45 @@ class Master:
         if self.cfg.periodic_sync:
             with self.cond:
                 ok = self.cond.wait_for(lambda: self.syncs > k, timeout=10 * self.cycle_s + 1.0)
-                times = self.sync_times
+                heard, before = self._sync_time(k), self._sync_time(k - 1)
             if not ok:
                 raise StreamError("the periodic SYNC stopped", cycle=k)
             stats.cycles += 1
-            if k:  # jitter: the SYNC interval's deviation from the period
-                stats.offsets_s.append(times[k] - times[k - 1] - self.cycle_s)
+            if heard is not None and before is not None:  # the interval's deviation
+                stats.jitter.add(abs(heard - before - self.cycle_s))
             self._watch(k)
             return
         due = t0 + k * self.cycle_s
         if not self.cfg.lockstep:
             wait_until(due, self.cfg.spin_s)
-        offset = time.perf_counter() - due
+        self._sync_sent = time.perf_counter()
+        offset = self._sync_sent - due
         with self.cond:
             self.cycle = k
         self.network.send_message(p.SYNC_ID, b"")
         stats.cycles += 1
         if not self.cfg.lockstep:
-            stats.offsets_s.append(offset)
+            stats.jitter.add(abs(offset))
             if offset > self.cfg.late_fraction * self.cycle_s:
                 stats.late_cycles += 1
         self._watch(k)
 
+    def _sync_time(self, k: int) -> float | None:
+        """Bus time of periodic SYNC k; None if k < 0 or it is no longer kept (call under cond)."""
+        at = k - (self.syncs - len(self.sync_times))
+        return self.sync_times[at] if 0 <= at < len(self.sync_times) else None
+
     def _score_response(self, k: int, stats: CycleStats) -> None:
-        """Periodic SYNC: cycle k is late if the next setpoints left too near SYNC k+1."""
+        """Time from SYNC k to the next setpoints sent; with periodic SYNC, cycle k is
+        late if they left too near SYNC k+1 (or SYNC k is so old it is no longer kept)."""
+        if not self.cfg.periodic_sync:
+            stats.response.add(time.perf_counter() - self._sync_sent)
+            return
         with self.cond:
-            heard = self.sync_times[k]
-        if time.time() - heard > (1.0 - self.cfg.late_fraction) * self.cycle_s:
+            heard = self._sync_time(k)
+        response = math.inf if heard is None else time.time() - heard
+        stats.response.add(response)
+        if response > (1.0 - self.cfg.late_fraction) * self.cycle_s:
             stats.late_cycles += 1
 
     def _watch(self, k: int) -> None:
@@ -392,11 +386,13 @@ class Master:
             emcy = list(self.emcy)
             answers = dict(self.tpdo)
             beats = dict(self.heartbeat)
+            # silence up to now, or with periodic SYNC up to the bus time of the latest
+            # SYNC heard (there is one: cycle k's)
+            now = self.sync_times[-1] if self.cfg.periodic_sync else time.monotonic()
         problem = None
         if emcy:
             nid, code = emcy[0]
             problem = StreamError(f"EMCY 0x{code:04X} ({_emcy_name(code)})", nid, k)
-        now = time.monotonic()
         for nid in self.ids:
             if problem:
                 break
