@@ -2,8 +2,8 @@
 
 The guest (tests/vcan/run-vm.sh) boots a stock Debian kernel, which has SocketCAN,
 with this machine's file system read-only; tests/vcan/guest.sh runs the two
-processes there at a cycle that follows the guest's measured speed (25 Hz when Python
-runs its usual ~12x slower under emulation) with the SYNC from python-can's
+processes there at a cycle that follows the guest's measured speed (8-12 Hz when
+Python runs its usual 12-20x slower under emulation) with the SYNC from python-can's
 send_periodic (the kernel's BCM), and records the bus with
 candump. Here the log is decoded with the project's DBC and compared with the
 setpoints the pipeline plans for the same program.
@@ -27,13 +27,12 @@ from postproc.canbus import protocol as p
 from postproc.canbus.master import Setpoints
 
 HERE = Path(__file__).parent / "vcan"
-BASE_RATE = 25
-"""The cycle (Hz) when the guest runs at its usual speed, about SLOWDOWN times slower
-than the host (where the master's work per cycle takes about half a period: 50 Hz
-left it no margin); a slower guest (a busy host) gets a proportionally slower cycle, and one
-whose timers fire late a cycle at least 2.5 times its worst lateness, down to MIN_RATE
-(tests/vcan/calibrate.py), so the timing margins follow the guest's measured speed."""
-SLOWDOWN = 12
+MAX_RATE = 12
+"""The fastest cycle (Hz) the guest is given. The cycle follows the guest's measured
+speed (tests/vcan/calibrate.py: a period of at least 0.65 times its work, where the
+master's response takes 0.18-0.26 times it) and its timers' lateness, down to
+MIN_RATE. The report's response p99 (SYNC to the next setpoints sent) is printed
+beside the period: the margin as it was."""
 MIN_RATE = 5
 SLACK_CYCLES = 4.5
 """Emulation slack on top of the heartbeat timeout when detecting a killed simulator."""
@@ -58,7 +57,7 @@ def rate_of(guest: Path) -> int:
 def detect_cycles(rate: int, heartbeat_ms: int) -> int:
     """Stated bound: a killed simulator is detected within this many cycles of its last
     frame (the master's timeout of three heartbeat periods, in cycles, plus the slack:
-    9 at 25 Hz and a 50 ms heartbeat)."""
+    9 at 12 Hz and a 105 ms heartbeat)."""
     return math.ceil(3 * heartbeat_ms / 1000 * rate + SLACK_CYCLES)
 
 
@@ -72,11 +71,8 @@ pytestmark = pytest.mark.skipif(
 def guest(tmp_path_factory):
     out = tmp_path_factory.mktemp("vcan")
     prog, long = out / "short.ngc", out / "long.ngc"
-    prog.write_text("G21 G90 G1 X10 F600\nG1 Y5\nG1 X0 Y0\nM2\n")  # 2.6 s
+    prog.write_text("G21 G90 G1 X10 F300\nG1 Y5\nG1 X0 Y0\nM2\n")  # 5.2 s: 26 cycles at 5 Hz
     long.write_text("G21 G90 G1 X20 F300\nG1 Y10\nG1 X0 Y0\nM2\n")
-    cal = subprocess.run(
-        [sys.executable, str(HERE / "calibrate.py")], capture_output=True, text=True, check=True
-    ).stdout.strip()
     # the compiled kernels, cached for a generic CPU so the emulated guest loads them
     # instead of compiling them again (minutes under emulation)
     generic = {**os.environ, "NUMBA_CPU_NAME": "generic", "NUMBA_CACHE_DIR": str(out / "numba")}
@@ -87,9 +83,8 @@ def guest(tmp_path_factory):
         capture_output=True,
     )
     (out / "job.env").write_text(
-        f"PY={sys.executable}\nPROG={prog}\nLONG={long}\nHOST_CAL={cal}\n"
-        f"CALIBRATE={HERE / 'calibrate.py'}\nBASE_RATE={BASE_RATE}\nSLOWDOWN={SLOWDOWN}\n"
-        f"MIN_RATE={MIN_RATE}\n"
+        f"PY={sys.executable}\nPROG={prog}\nLONG={long}\n"
+        f"CALIBRATE={HERE / 'calibrate.py'}\nMAX_RATE={MAX_RATE}\nMIN_RATE={MIN_RATE}\n"
     )
     run = subprocess.run(
         ["bash", str(HERE / "run-vm.sh"), str(HERE / "guest.sh"), str(out)],
@@ -147,7 +142,8 @@ def test_job_runs_to_the_end_on_vcan0(guest):
     print(
         f"vcan0 at {rate_of(guest)} Hz (guest calibration {calibration(guest)}): "
         f"{report['cycles']} cycles, on time {100 * master_share:.1f} %"
-        f" (master), {100 * on_bus:.1f} % (bus log), SYNC jitter p99 {jitter:.2f} ms"
+        f" (master), {100 * on_bus:.1f} % (bus log), SYNC jitter p99 {jitter:.2f} ms, "
+        f"response p99 {report['response_p99_ms']:.1f} ms of {report['period_ms']:.1f}"
     )
     assert on_bus >= report["on_time_share"] - 2 / len(fed)
     assert report["on_time_share"] >= 0.8  # the guest holds the cycle

@@ -16,8 +16,8 @@ up() {  # wait (emulation is slow) until the simulator says it listens
     done
 }
 # the cycle and the heartbeat follow the guest's measured speed and timer lateness
-# (tests/vcan/calibrate.py): BASE_RATE at its usual speed, slower when it runs slower
-echo $($PY "$CALIBRATE" "$HOST_CAL" "$BASE_RATE" "$SLOWDOWN" "$MIN_RATE") > calibration
+# (tests/vcan/calibrate.py): at most MAX_RATE, slower when it runs slower
+echo $($PY "$CALIBRATE" "$MAX_RATE" "$MIN_RATE") > calibration
 RATE=$(cut -d' ' -f3 calibration); HEARTBEAT=$(cut -d' ' -f4 calibration)
 bus="-i socketcan -c vcan0 --rate $RATE"
 master="--sync periodic --heartbeat $HEARTBEAT --sdo-timeout 10"  # SDOs: no deadline here
@@ -33,9 +33,9 @@ sleep 0.5; kill $dump
 
 candump -L vcan0 > bus2.log & dump=$!
 $PY -m postproc.cli stream "$LONG" $bus $master > stream2.log 2>&1 & stream=$!
-i=0  # kill the simulator once some 50 SYNCs have gone by
+i=0  # kill the simulator once some 20 SYNCs have gone by (4 s at the slowest cycle)
 while [ $i -lt 4000 ]; do  # (the streamer itself may take minutes to start)
-    n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 50 ] && break
+    n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 20 ] && break
     sleep 0.1; i=$((i + 1))
 done
 kill -9 $sim
