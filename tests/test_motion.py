@@ -122,33 +122,38 @@ def programmed_moves(text, start):
     return out
 
 
-def distance_to_polyline(points, poly):
-    """Least distance (n,) from points (n, 3) to the polyline poly (k, 3)."""
-    best = np.full(len(points), np.inf)
-    a, b = poly[:-1], poly[1:]
-    ab = b - a
-    L2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    for k in range(0, len(points), 256):
-        p = points[k : k + 256, None, :]
-        t = np.clip(np.einsum("pij,ij->pi", p - a, ab) / L2, 0, 1)
-        best[k : k + 256] = np.linalg.norm(p - (a + t[..., None] * ab), axis=2).min(axis=1)
-    return best
+def distance_to_polyline(points, poly, tree, k=4):
+    """Least distance (n,) from points (n, 3) to the polyline poly (m, 3): to each segment
+    that ends at one of the k vertices nearest the point (tree: a k-d tree of poly). Near
+    the path, which is what is measured, the nearest segment is among them."""
+    k = min(k, len(poly))
+    idx = tree.query(points, k=k)[1].reshape(len(points), k)
+    seg = np.clip(np.concatenate([idx - 1, idx], axis=1), 0, len(poly) - 2)
+    a, ab = poly[seg], poly[seg + 1] - poly[seg]
+    p = points[:, None, :]
+    t = np.clip(np.einsum("nsi,nsi->ns", p - a, ab) / np.maximum((ab * ab).sum(2), 1e-300), 0, 1)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=2).min(axis=1)
 
 
 def deviation(pos, line, moves):
     """Each sample's distance to the programmed path near it: its own move and the two
     beside it (a blend belongs half to each of the moves it joins)."""
+    from scipy.spatial import cKDTree
+
     index = {ln: i for i, (ln, _) in enumerate(moves)}
+    trees = [cKDTree(p) for _, p in moves]
     dev = np.zeros(len(pos))
     which = np.array([index.get(int(ln), len(moves) - 1) for ln in line])
     for i in np.unique(which):
         sel = which == i
-        near = [moves[k][1] for k in (i - 1, i, i + 1) if 0 <= k < len(moves)]
-        dev[sel] = np.min([distance_to_polyline(pos[sel], p) for p in near], axis=0)
+        near = [k for k in (i - 1, i, i + 1) if 0 <= k < len(moves)]
+        dev[sel] = np.min(
+            [distance_to_polyline(pos[sel], moves[k][1], trees[k]) for k in near], axis=0
+        )
     return dev
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(programs(), st.sampled_from([250, 1000, 2000, 4000]))
 @example(  # once found: a line-arc blend left its tolerance between its checked points
     ("G64 P0.2\nG90 G17\nG1 X-9.25 Y-10.5 F100\nG2 X-3.2500 Y-10.5000 I3.000 J0.000 F100\nM2\n",
