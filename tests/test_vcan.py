@@ -29,11 +29,14 @@ from postproc.canbus.master import Setpoints
 HERE = Path(__file__).parent / "vcan"
 MAX_RATE = 12
 """The fastest cycle (Hz) the guest is given. The cycle follows the guest's measured
-speed (tests/vcan/calibrate.py: a period of at least 0.65 times its work, where the
-master's response takes 0.18-0.26 times it) and its timers' lateness, down to
+speed (tests/vcan/calibrate.py: a period of at least 0.75 times its work, where the
+master's response takes 0.18-0.30 times it) and its timers' lateness, down to
 MIN_RATE. The report's response p99 (SYNC to the next setpoints sent) is printed
 beside the period: the margin as it was."""
-MIN_RATE = 5
+MIN_RATE = 3
+"""The slowest: the margin (the response under 80 % of the period) holds up to a guest
+about four times slower than usual (its work 0.9 s), and the kill (after 20 SYNCs: 7 s)
+still falls inside the long job (10.5 s)."""
 SLACK_CYCLES = 4.5
 """Emulation slack on top of the heartbeat timeout when detecting a killed simulator."""
 

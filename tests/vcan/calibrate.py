@@ -23,11 +23,12 @@ import struct
 import sys
 import time
 
-PERIOD_PER_WORK = 0.65
+PERIOD_PER_WORK = 0.75
 """The master's response (SYNC to its next six setpoints sent, p99) measured in the
-guest: 0.18 times the work at 8 Hz here; in a CI run at 25 Hz at least 0.26 times it
-(23 % of its cycles answered later than 80 % of the period). A period of 0.65 times
-the work keeps even the latter at 40 % of it: half the master's lateness threshold."""
+guest: 0.18-0.21 times the work at 5-8 Hz here, 0.30 times it with two CPU-bound
+processes beside the guest; in a CI run at 25 Hz at least 0.26 times it (23 % of its
+cycles answered later than 80 % of the period). A period of 0.75 times the work keeps
+the worst of these at 40 % of it: half the master's lateness threshold."""
 
 
 def work() -> None:

@@ -33,7 +33,7 @@ sleep 0.5; kill $dump
 
 candump -L vcan0 > bus2.log & dump=$!
 $PY -m postproc.cli stream "$LONG" $bus $master > stream2.log 2>&1 & stream=$!
-i=0  # kill the simulator once some 20 SYNCs have gone by (4 s at the slowest cycle)
+i=0  # kill the simulator once some 20 SYNCs have gone by (7 s at the slowest cycle)
 while [ $i -lt 4000 ]; do  # (the streamer itself may take minutes to start)
     n=$(grep -c ' 080#' bus2.log 2>/dev/null); [ "${n:-0}" -ge 20 ] && break
     sleep 0.1; i=$((i + 1))
