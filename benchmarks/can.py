@@ -28,9 +28,9 @@ import numpy as np  # noqa: E402
 from hil_sim.actuator import Loop  # noqa: E402
 from hil_sim.drive import DriveConfig, start_drives, stop_drives  # noqa: E402
 from hil_sim.servo import ServoLoop  # noqa: E402
-from postproc import kinematics as kin  # noqa: E402
 from postproc import machine as machine_mod  # noqa: E402
 from postproc.canbus.master import Master, MasterConfig, StreamError, wait_until  # noqa: E402
+from postproc.machine import kinematics as kin  # noqa: E402
 
 
 def cpu() -> float:

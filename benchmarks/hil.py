@@ -25,7 +25,7 @@ from hil_sim.hil import HilConfig, run_hil  # noqa: E402
 from hil_sim.servo import ServoLoop  # noqa: E402
 from postproc import machine as machine_mod  # noqa: E402
 from postproc.canbus.bus import resolve  # noqa: E402
-from postproc.cli_post import DEMO  # noqa: E402
+from postproc.cli.post import DEMO  # noqa: E402
 
 EXAMPLES = Path("/usr/share/linuxcnc/ncfiles")
 

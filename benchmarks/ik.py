@@ -20,9 +20,9 @@ os.environ["OPENBLAS_NUM_THREADS"] = os.environ["OMP_NUM_THREADS"] = args.thread
 
 import numpy as np  # noqa: E402  (after the thread setting)
 
-from postproc import kinematics as kin  # noqa: E402
 from postproc import machine  # noqa: E402
-from postproc.rotation import matrix_from_rpy  # noqa: E402
+from postproc.machine import kinematics as kin  # noqa: E402
+from postproc.machine.rotation import matrix_from_rpy  # noqa: E402
 
 
 def elementary(axis, angle_deg):

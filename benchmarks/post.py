@@ -67,7 +67,7 @@ def write_program(path: Path, lines: int, seed: int = 2) -> dict[str, float]:
 def run_post(program: Path, out: Path) -> dict[str, float]:
     code = (
         "import resource, sys, time\n"
-        "from postproc.cli import main\n"
+        "from postproc.cli.main import main\n"
         "t = time.perf_counter()\n"
         "rc = main(['post', sys.argv[1], '-o', sys.argv[2], '--report', sys.argv[2] + '.json'])\n"
         "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, rc)\n"
@@ -117,10 +117,11 @@ def beside_toppra(program: Path, moves: int = 2000) -> None:
     except ImportError:
         print("toppra not installed (pip install toppra): no comparison")
         return
-    from postproc import machine, posemap
+    from postproc import machine
     from postproc.gcode import parse_text
+    from postproc.machine import posemap
+    from postproc.motion.trajectory import Planner
     from postproc.pipeline import map_block
-    from postproc.trajectory import Planner
 
     m = machine.load("paper")
     text = "".join(program.read_text().splitlines(keepends=True)[: moves + 3]) + "M2\n"

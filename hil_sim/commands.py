@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from postproc.canbus.bus import open_bus
-from postproc.cli_bus import add_bus_arguments, bus_config_of
+from postproc.cli.options import add_bus_arguments, bus_config_of
 from postproc.errors import InputError
 
 LOOPS = ("paper", "servo")
@@ -97,7 +97,7 @@ def register_sim(sub: argparse._SubParsersAction) -> None:
 
 
 def _drives(args: argparse.Namespace, kind: str | None = None):
-    from postproc.cli_stream import node_ids
+    from postproc.cli.stream import node_ids
 
     from .drive import DriveConfig
 
@@ -178,7 +178,7 @@ def _step(args: argparse.Namespace) -> int:
 
 def register_hil(sub: argparse._SubParsersAction) -> None:
     """``hexapod hil``."""
-    from postproc.cli_stream import add_master_arguments
+    from postproc.cli.stream import add_master_arguments
 
     p = sub.add_parser(
         "hil",
@@ -213,7 +213,7 @@ TABLE_LINES = 8
 
 
 def _hil(args: argparse.Namespace) -> int:
-    from postproc.cli_stream import job_of, master_config_of
+    from postproc.cli.stream import job_of, master_config_of
 
     from .hil import HilConfig, run_hil
 

@@ -316,7 +316,7 @@ def start_drives(
     """A DriveBank on ``bus`` at the machine's home pose, booted."""
     import can
 
-    from postproc import kinematics as kin
+    from postproc.machine import kinematics as kin
 
     net = canopen.Network(bus)
     net.notifier = can.Notifier(bus, net.listeners, 0.1)

@@ -21,9 +21,9 @@ from postproc.canbus import protocol as p
 from postproc.canbus.bus import BusConfig, open_bus
 from postproc.canbus.cycle_stats import CycleStats
 from postproc.canbus.master import Master, MasterConfig, StreamError
+from postproc.checks.tracking import Tracker, stream_tracked
 from postproc.machine import Machine
 from postproc.pipeline import Options, checked_job
-from postproc.tracking import Tracker, stream_tracked
 
 from .actuator import Loop, Motor
 from .drive import DriveConfig, start_drives, stop_drives

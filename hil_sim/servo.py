@@ -51,7 +51,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from postproc.compiled import compiled
+from postproc.runtime.compiled import compiled
 
 from .actuator import Motor, zoh
 

@@ -5,6 +5,26 @@ millimetres and degrees at every public interface, radians only inside; a pose
 is ``x, y, z, roll, pitch, yaw`` (the top-plate frame's origin in the base frame
 and R = Rz(yaw)·Ry(pitch)·Rx(roll)); a leg length is the joint-to-joint distance
 and an extension is length minus the machine's retracted length.
+
+The folders are the stages of the main job, each below the ones that use it:
+``runtime`` (compiled kernels, processes, rings) and ``canon.py`` (the canonical
+moves, the seam) at the ground; ``machine`` (the model and its kinematics) and
+``gcode`` (the language); ``motion`` (fixture, path, timing); ``checks``;
+``output`` and ``canbus`` (the sinks); ``pipeline.py`` (the job), ``placement.py``
+(a search that runs it); ``cli`` on top.
 """
 
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> ModuleType:
+    """``postproc.kinematics``, the batched kinematics' public name, loaded on first use
+    (the module lives in :mod:`postproc.machine.kinematics`; importing it loads numba)."""
+    if name == "kinematics":
+        return importlib.import_module("postproc.machine.kinematics")
+    raise AttributeError(f"module 'postproc' has no attribute {name!r}")

@@ -22,20 +22,19 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
-from . import kinematics as kin
-from . import posemap
 from .canon import Move
-from .checks import Checker, Span, Stats
+from .checks.limits import Checker, Span, Stats
 from .errors import Refused
-from .fixture import Fixture
 from .gcode import GCodeWarning
-from .machine import Machine
-from .path import path_blocks
-from .path_worker import remote_path_blocks
-from .processes import keep_freed_memory, worker_context
-from .program import Program
-from .ring import Ring
-from .trajectory import Planner
+from .machine import Machine, posemap
+from .machine import kinematics as kin
+from .motion.fixture import Fixture
+from .motion.path import path_blocks
+from .motion.path_worker import remote_path_blocks
+from .motion.program import Program
+from .motion.trajectory import Planner
+from .runtime.processes import keep_freed_memory, worker_context
+from .runtime.ring import Ring
 
 FIT_FEED_NOTE = (
     "note: --fit-feed is no longer needed: the planner keeps every leg within its speed "
@@ -287,7 +286,7 @@ SAMPLE_ROWS = {
     "feats": ((12, None), np.float64),
     "pose": ((6, None), np.float64),
 }
-"""The samples as the check worker receives them (a :class:`~postproc.ring.Ring`
+"""The samples as the check worker receives them (a :class:`~postproc.runtime.ring.Ring`
 layout): time, line, and the features and poses the planner computed for the frame
 anyway (mapping them again there cost more than the copy: 1.3 s against 0.3 s of
 CPU per 10 M samples)."""

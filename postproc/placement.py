@@ -30,15 +30,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kinematics as kin
-from . import posemap
 from .canon import Move
-from .checks import limits_of
+from .checks.limits import limits_of
 from .errors import InputError
-from .fixture import Fixture
-from .machine import Machine
+from .machine import Machine, posemap
+from .machine import kinematics as kin
+from .motion.fixture import Fixture
+from .motion.trajectory import Planner
 from .pipeline import Job, map_block
-from .trajectory import Planner
 
 LIMITS = (
     "length_retracted",

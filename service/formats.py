@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 import numpy as np
 from fastapi import Query
 
-from postproc import csvtable
+from postproc.output import csvtable
 
 from .problems import Problem
 

@@ -25,11 +25,11 @@ from pathlib import Path
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
-from postproc.estimate import DurationBound, duration_bound
-from postproc.fixture import Fixture
+from postproc.motion.estimate import DurationBound, duration_bound
+from postproc.motion.fixture import Fixture
+from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
 from postproc.pipeline import Job, Options
 from postproc.placement import Bounds, place
-from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
 
 from .problems import from_input_error
 from .settings import HEARTBEAT_S, Settings

@@ -9,8 +9,8 @@ from typing import Any, Literal, get_args
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from postproc.errors import InputError
-from postproc.fixture import Fixture
-from postproc.trajectory import RATE_HZ
+from postproc.motion.fixture import Fixture
+from postproc.motion.trajectory import RATE_HZ
 
 from .problems import Problem
 

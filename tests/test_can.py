@@ -18,11 +18,11 @@ from hypothesis import strategies as st
 
 from hil_sim.actuator import Loop, Motor
 from hil_sim.drive import DriveBank
-from postproc import kinematics as kin
 from postproc import machine as machine_mod
 from postproc.canbus import dbc
 from postproc.canbus import protocol as p
 from postproc.canbus.master import SYNCS_KEPT, Master, MasterConfig, Setpoints, StreamError
+from postproc.machine import kinematics as kin
 
 from .service_server import free_port
 

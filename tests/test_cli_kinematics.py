@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from postproc import kinematics as kin
-from postproc.cli import main
+from postproc.cli.main import main
+from postproc.machine import kinematics as kin
 
 
 def run(argv, stdin="", monkeypatch=None, capsys=None):

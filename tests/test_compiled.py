@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from postproc.compiled import compiled
+from postproc.runtime.compiled import compiled
 
 
 def test_a_function_numba_cannot_cache_still_compiles():
@@ -65,7 +65,7 @@ def test_kernels_load_without_importing_scipy_linalg_and_linear_algebra_still_co
     np.linalg compiles and agrees with numpy."""
     code = (
         "import sys\n"
-        "from postproc import kernels\n"
+        "from postproc.machine import kernels\n"
         "import numpy as np\n"
         "kernels.rotation_entries(np.zeros((3, 2)), np.empty((9, 2)))\n"
         "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg loaded'\n"

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from postproc import kinematics as kin
-from postproc.rotation import matrix_from_rpy, rpy_from_matrix
+from postproc.machine import kinematics as kin
+from postproc.machine.rotation import matrix_from_rpy, rpy_from_matrix
 
 
 def _reference_rotation(roll, pitch, yaw):
@@ -227,9 +227,9 @@ def test_leg_distances_hand_case(paper):
 def test_leg_derivatives_along_a_path_match_finite_differences(paper):
     """dq/ds and d²q/ds² of the kernel against central differences of the IK of the mapped
     poses along a helix that also turns A, B and C (a second computation, by definition)."""
-    from postproc.kernels import leg_rates
+    from postproc.machine.kernels import leg_rates
+    from postproc.machine.rotation import matrix_from_rpy
     from postproc.pipeline import map_block
-    from postproc.rotation import matrix_from_rpy
 
     def path(s):
         s = np.asarray(s, dtype=np.float64)
@@ -278,7 +278,7 @@ def test_leg_derivatives_along_a_path_match_finite_differences(paper):
 def test_leg_lengths_from_features_match_the_inverse(paper):
     """The compiled lengths from [R entries, T] against the closed-form inverse of the same
     poses."""
-    from postproc.rotation import matrix_from_rpy
+    from postproc.machine.rotation import matrix_from_rpy
 
     rng = np.random.default_rng(7)
     poses = np.column_stack(

@@ -7,10 +7,10 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from postproc import kinematics as kin
 from postproc import machine
-from postproc.cli import main
+from postproc.cli.main import main
 from postproc.errors import InputError
+from postproc.machine import kinematics as kin
 
 PAPER_TOML = machine.load("paper").to_toml()
 
@@ -62,7 +62,7 @@ def test_show_round_trips(paper, tmp_path):
 
 
 def _preset_data() -> dict:
-    text = (resources.files("postproc") / "presets" / "paper.toml").read_text()
+    text = (resources.files("postproc.machine") / "presets" / "paper.toml").read_text()
     return tomllib.loads(text)
 
 

@@ -8,14 +8,17 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from postproc import canon, machine, posemap
+from postproc import canon, machine
 from postproc.gcode import parse_text
+from postproc.machine import posemap
+from postproc.motion.trajectory import Planner
 from postproc.pipeline import Job, Options, map_block
-from postproc.trajectory import Planner
 
 
 def variant(legs=None, motion=None):
-    data = tomllib.loads((resources.files("postproc") / "presets" / "paper.toml").read_text())
+    data = tomllib.loads(
+        (resources.files("postproc.machine") / "presets" / "paper.toml").read_text()
+    )
     data["legs"].update(legs or {})
     data["motion"].update(motion or {})
     return machine.from_dict(data, "variant")
@@ -204,7 +207,7 @@ def test_the_demo_and_a_cam_program_fit_the_legs_at_every_rate(tmp_path):
     import importlib.util
     from pathlib import Path
 
-    from postproc.cli_post import DEMO
+    from postproc.cli.post import DEMO
 
     # the benchmark's CAM-like generator, loaded by path (benchmarks/ is no package)
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "post.py"

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from postproc.cli import main
+from postproc.cli.main import main
 from postproc.errors import InputError
-from postproc.fixture import Fixture
+from postproc.motion.fixture import Fixture
 from postproc.pipeline import Job, Options
 from postproc.placement import Bounds, Objective, path_samples, place, report_margins
 
@@ -272,8 +272,8 @@ def test_the_service_places_before_posting_and_takes_a_fixture(tmp_path):
 
 
 def test_stream_and_hil_take_the_fixture(paper, tmp_path):
-    from postproc.cli import build_parser
-    from postproc.cli_stream import job_of
+    from postproc.cli.main import build_parser
+    from postproc.cli.stream import job_of
     from postproc.errors import Refused
     from postproc.pipeline import checked_job
 

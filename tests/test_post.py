@@ -10,11 +10,12 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from postproc import kinematics as kin
-from postproc import machine, posemap
-from postproc.cli import main
+from postproc import machine
+from postproc.cli.main import main
+from postproc.machine import kinematics as kin
+from postproc.machine import posemap
+from postproc.machine.rotation import matrix_from_rpy
 from postproc.pipeline import Job, Options
-from postproc.rotation import matrix_from_rpy
 
 
 def run_job(m, text, **opts):
@@ -25,7 +26,9 @@ def run_job(m, text, **opts):
 
 
 def custom_machine(**legs):
-    data = tomllib.loads((resources.files("postproc") / "presets" / "paper.toml").read_text())
+    data = tomllib.loads(
+        (resources.files("postproc.machine") / "presets" / "paper.toml").read_text()
+    )
     data["legs"].update(legs)
     return machine.from_dict(data, "custom")
 
@@ -129,7 +132,7 @@ def test_condition_kernel_matches_lapack_on_poses_far_and_near_singular(paper):
     through numpy (``kinematics.condition``): random poses over the workspace, and
     yaw stepping up to the singular twist at 90°, where the condition number passes
     1e15; the ratio agrees to rounding times the condition number."""
-    from postproc.checks import Checker
+    from postproc.checks.limits import Checker
 
     rng = np.random.default_rng(5)
     n = 400
@@ -368,8 +371,9 @@ def test_the_path_worker_gives_the_same_stream_over_several_buffers(
     with the workers forked (a single-threaded command) and spawned (anything else)."""
     import multiprocessing as mp
 
-    from postproc import path_worker, pipeline
-    from postproc.path import BUFFER
+    from postproc import pipeline
+    from postproc.motion import path_worker
+    from postproc.motion.path import BUFFER
 
     for module in (path_worker, pipeline):
         monkeypatch.setattr(module, "worker_context", lambda: mp.get_context(start))
@@ -431,7 +435,7 @@ def test_a_stream_left_early_stops_the_path_worker(paper, tmp_path):
 
 def test_ctrl_c_while_a_kernel_loads_exits_130_without_a_traceback(monkeypatch):
     """numba wraps a KeyboardInterrupt met while it loads a kernel in a SystemError."""
-    from postproc import cli_post
+    from postproc.cli import post as cli_post
 
     def interrupted(args):
         try:
@@ -463,7 +467,7 @@ def test_ctrl_c_mid_job_stops_every_process_quietly(tmp_path):
     out = tmp_path / "legs.npy"
     code = (
         "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
-        "from postproc.cli import main; sys.exit(main(sys.argv[1:]))\n"
+        "from postproc.cli.main import main; sys.exit(main(sys.argv[1:]))\n"
     )
     proc = subprocess.Popen(
         [sys.executable, "-c", code, "post", str(prog), "-o", str(out), "--jobs", "2"],
@@ -496,9 +500,11 @@ def test_workers_fork_only_from_a_single_thread():
     import sys
     import threading
 
-    from postproc.processes import worker_context
+    from postproc.runtime.processes import worker_context
 
-    code = "from postproc.processes import worker_context as w; print(w().get_start_method())"
+    code = (
+        "from postproc.runtime.processes import worker_context as w; print(w().get_start_method())"
+    )
     alone = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert alone.stdout.strip() == "fork", alone.stderr
     stop = threading.Event()

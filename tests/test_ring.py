@@ -9,8 +9,8 @@ from multiprocessing import shared_memory
 import numpy as np
 import pytest
 
-from postproc import posemap
-from postproc.path import (
+from postproc.machine import posemap
+from postproc.motion.path import (
     BLOCK_PIECES,
     KIND_ARC,
     KIND_BLEND,
@@ -19,9 +19,9 @@ from postproc.path import (
     Pieces,
     path_blocks,
 )
-from postproc.program import Program
-from postproc.ring import Ring
-from postproc.trajectory import Limits
+from postproc.motion.program import Program
+from postproc.motion.trajectory import Limits
+from postproc.runtime.ring import Ring
 
 PROGRAM = (
     "G64 P0.05\nG1 X5 Y1 Z48 F900\nG2 X8 Y4 I0 J3\nG1 X9 A5\nG4 P0.2\n"
@@ -162,7 +162,7 @@ def test_a_block_of_pieces_never_outgrows_a_ring_slot(paper):
     """Programs whose every corner blends, of lengths about the path buffer and its
     multiples, arcs and dwells among the lines: no block has more pieces than a slot
     holds, and the fullest come near it (so the bound is the one that matters)."""
-    from postproc.path import BUFFER
+    from postproc.motion.path import BUFFER
 
     start = tuple(posemap.home_position(paper))
     fullest = 0

@@ -14,13 +14,13 @@ import pytest
 from fastapi.testclient import TestClient
 
 from postproc import machine as machine_mod
+from postproc.cli.post import DEMO
 from service.app import create_app
 from service.commands import openapi_document
 from service.settings import Settings
 
 from .service_server import Server
 
-DEMO = Path(machine_mod.__file__).with_name("demo") / "pocket.ngc"
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -18,16 +18,15 @@ import pytest
 from fastapi.testclient import TestClient
 
 from postproc import machine as machine_mod
-from postproc.estimate import duration_bound
+from postproc.cli.post import DEMO
 from postproc.gcode import parse_text
+from postproc.motion.estimate import duration_bound
 from service import runner
 from service.app import create_app
 from service.settings import Settings
 from service.store import Store
 
 from .service_server import Server
-
-DEMO = Path(machine_mod.__file__).with_name("demo") / "pocket.ngc"
 
 
 @pytest.fixture(scope="module")

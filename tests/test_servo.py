@@ -16,7 +16,7 @@ from hil_sim import servo
 from hil_sim.servo import NOMINAL, SIMULATED, ServoLoop, ServoPhysics, mismatched, plant_maps
 from postproc import machine as machine_mod
 from postproc.canbus import protocol as p
-from postproc.tracking import Tracker, stream_tracked
+from postproc.checks.tracking import Tracker, stream_tracked
 
 from .test_can import HOME, M, Rig
 
@@ -267,7 +267,7 @@ LIBRARY = [
     "hil_sim/servo.py",
     "hil_sim/hil.py",
     "hil_sim/hub.py",
-    "postproc/tracking.py",
+    "postproc/checks/tracking.py",
     *map(str, Path(ROOT, "postproc/canbus").glob("*.py")),
 ]
 

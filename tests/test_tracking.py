@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from postproc import kinematics as kin
 from postproc import machine as machine_mod
-from postproc.tracking import Tracker
+from postproc.checks.tracking import Tracker
+from postproc.machine import kinematics as kin
 
 
 def _rot(rpy_deg):

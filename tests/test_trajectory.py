@@ -8,7 +8,7 @@ import pytest
 
 from postproc import machine
 from postproc.gcode import parse_text
-from postproc.trajectory import PLAN_MARGIN, Planner
+from postproc.motion.trajectory import PLAN_MARGIN, Planner
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +104,7 @@ def test_exact_modes_stop_at_corners(m):
     ids=["line", "arc", "line-arc-corner"],
 )
 def test_same_duration_and_bounded_differences_at_every_rate(m, text):
-    from postproc import posemap
+    from postproc.machine import posemap
     from postproc.pipeline import map_block
 
     home = posemap.home_position(m)
@@ -175,10 +175,10 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
     speed-only part of q'' within |p'|²/q_min; so the legs' speed stays under the feed and
     their acceleration under √3·a + v²/q_min, which the pieces' feeds keep under half
     the legs' limit."""
-    from postproc import posemap
-    from postproc.kernels import leg_rates
-    from postproc.path import path_blocks, point
-    from postproc.trajectory import Limits, _legs_follow
+    from postproc.machine import posemap
+    from postproc.machine.kernels import leg_rates
+    from postproc.motion.path import path_blocks, point
+    from postproc.motion.trajectory import Limits, _legs_follow
 
     start = tuple(posemap.home_position(m))
     lim = Limits.of(m)
@@ -210,8 +210,8 @@ def test_line_blend_gain_is_the_measured_deviation_per_trim(m):
     """The tabulated gain of a line-line blend against the deviation measured on the
     blend itself, on random corners in all six axes (rotary ones weighted): the same
     within the table's margin, never below, whatever the trim."""
-    from postproc.path import GAIN_MARGIN, MoveRows, PathBuilder, line_blend_gain
-    from postproc.trajectory import Limits
+    from postproc.motion.path import GAIN_MARGIN, MoveRows, PathBuilder, line_blend_gain
+    from postproc.motion.trajectory import Limits
 
     lim = Limits.of(m)
     builder = PathBuilder(lim, {})

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 
 from postproc import machine as machine_mod
+from postproc.cli.post import DEMO
 from service.routers.views import envelope
 
 from .service_server import Server
 
-DEMO = Path(machine_mod.__file__).with_name("demo") / "pocket.ngc"
 ROOT = Path(__file__).resolve().parents[1]
 ARTIFACTS = Path(os.environ.get("HEXAPOD_TEST_ARTIFACTS", ROOT / "test-artifacts")) / "web"
 OVER = "G21 G90 G94\nG1 X10 F600\nG1 Z160 F600\nG1 Z50\nM2\n"

@@ -11,10 +11,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from postproc import machine, posemap
+from postproc import machine
 from postproc.gcode import parse_text
+from postproc.machine import posemap
+from postproc.motion.trajectory import Planner
 from postproc.pipeline import map_block
-from postproc.trajectory import Planner
 
 PROGRAM = "G64 P0.05\nG1 X20 F1800\nG1 X20 Y20 A10\nG1 X0 Y20\n"
 SLOW_LEGS = {"max_speed_mm_s": 12.0, "max_accel_mm_s2": 150.0}
@@ -25,7 +26,9 @@ def main() -> None:
     import tomllib
     from importlib import resources
 
-    data = tomllib.loads((resources.files("postproc") / "presets" / "paper.toml").read_text())
+    data = tomllib.loads(
+        (resources.files("postproc.machine") / "presets" / "paper.toml").read_text()
+    )
     data["legs"].update(SLOW_LEGS)
     m = machine.from_dict(data, "paper, slow legs")
     start = posemap.home_position(m)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..compiled import compiled
+from ..runtime.compiled import compiled
 from .reader import MAX_LINE
 
 WORDS = "XYZABCIJF"

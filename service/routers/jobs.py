@@ -25,10 +25,10 @@ from starlette.concurrency import run_in_threadpool
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
-from postproc.estimate import duration_bound
 from postproc.gcode import parse_file
-from postproc.posemap import home_position
-from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
+from postproc.machine.posemap import home_position
+from postproc.motion.estimate import duration_bound
+from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS
 
 from .. import uploads
 from ..deps import JOB_ID, ROW, SETTINGS, STORE, authorized, result_file, wake_of

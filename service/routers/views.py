@@ -4,7 +4,7 @@ The web page draws from these so that a job of millions of samples never reaches
 the browser: the envelope is at most ``MAX_POINTS`` buckets (the min and max of
 every leg's extension over each), and the frames are at most ``MAX_FRAMES``
 evenly spaced samples with the plate joints already placed in the base frame
-(the kinematics stay in :mod:`postproc.kinematics`; the page never re-derives
+(the kinematics stay in :mod:`postproc.machine.kinematics`; the page never re-derives
 them). Both read the stored ``.npy`` results memory-mapped, a block at a time.
 """
 
@@ -20,10 +20,10 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
-from postproc import kinematics
 from postproc import machine as machine_mod
 from postproc.errors import InputError
-from postproc.sinks import LEG_COLUMNS, POSE_COLUMNS
+from postproc.machine import kinematics
+from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS
 
 from ..deps import ROW, SETTINGS, STORE, authorized, result_file
 from ..problems import Problem

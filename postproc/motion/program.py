@@ -10,9 +10,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-from .canon import Move
+from ..canon import Move
+from ..gcode import GCodeWarning, parse_file, parse_text
 from .fixture import Fixture
-from .gcode import GCodeWarning, parse_file, parse_text
 
 
 @dataclass(frozen=True)

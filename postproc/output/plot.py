@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from .checks import Span
+from ..checks.limits import Span
 
 
 class Envelope:

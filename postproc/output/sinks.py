@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import InputError
 from . import csvtable
-from .errors import InputError
 
 POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
 """A pose's columns: mm and deg, R = Rz(yaw)·Ry(pitch)·Rx(roll) (docs/kinematics.md)."""

@@ -29,8 +29,8 @@ from functools import cache
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
-from .compiled import compiled
+from ..canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
+from ..runtime.compiled import compiled
 
 KIND_LINE, KIND_ARC, KIND_BLEND, KIND_HOLD = 0, 1, 2, 3
 PLANE_AXES = {"XY": (0, 1, 2), "ZX": (2, 0, 1), "YZ": (1, 2, 0)}

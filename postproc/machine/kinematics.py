@@ -18,15 +18,9 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .compiled import compiled
-from .kernels import (
-    angular_rows,
-    euler_rate_axes,
-    leg_vector,
-    rotation_entries,
-    segment_gap,
-)
-from .machine import Machine
+from ..runtime.compiled import compiled
+from .kernels import angular_rows, euler_rate_axes, leg_vector, rotation_entries, segment_gap
+from .model import Machine
 
 CHUNK = 8192
 """Poses per inner block: small enough that every temporary stays in cache."""

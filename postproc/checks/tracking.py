@@ -17,8 +17,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kinematics as kin
-from .rotation import matrix_from_rpy
+from ..machine import kinematics as kin
+from ..machine.rotation import matrix_from_rpy
 
 PLOT_POINTS = 20_000
 

@@ -7,12 +7,12 @@ import json
 import time
 from pathlib import Path
 
-from . import machine as machine_mod
-from .cli_post import DEMO, workers_for
-from .errors import InputError
-from .pipeline import Job, Options
-from .placement import Bounds, Placement, place
-from .trajectory import RATE_HZ
+from .. import machine as machine_mod
+from ..errors import InputError
+from ..motion.trajectory import RATE_HZ
+from ..pipeline import Job, Options
+from ..placement import Bounds, Placement, place
+from .post import DEMO, workers_for
 
 
 def register_place(sub: argparse._SubParsersAction) -> None:
@@ -68,7 +68,7 @@ def _range(text: str | None, name: str) -> tuple[float, float] | None:
 
 def run_place(args: argparse.Namespace) -> int:
     """Search, verify, print; exit 0 if the placement fits, 1 if none found does."""
-    from .gcode import read_var_file
+    from ..gcode import read_var_file
 
     if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
         raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")

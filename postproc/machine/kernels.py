@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .compiled import compiled
+from ..runtime.compiled import compiled
 
 
 @compiled(inline="always")

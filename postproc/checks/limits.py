@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kinematics as kin
-from .compiled import compiled
-from .kernels import angular_row, leg_vector, segment_gap
-from .machine import Machine
+from ..machine import Machine
+from ..machine import kinematics as kin
+from ..machine.kernels import angular_row, leg_vector, segment_gap
+from ..runtime.compiled import compiled
 
 COND_ANCHOR = 32
 GAP_ANCHOR = 32

@@ -1,4 +1,4 @@
-"""postproc's subcommands: ``machine``, ``ik`` and ``fk``."""
+"""``hexapod ik`` and ``hexapod fk``: poses to leg lengths and back, as CSV tables."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ from typing import TextIO
 
 import numpy as np
 
-from . import checks, csvtable
-from . import kinematics as kin
-from . import machine as machine_mod
-from .errors import InputError
-from .sinks import LEG_COLUMNS, POSE_COLUMNS
+from .. import machine as machine_mod
+from ..errors import InputError
+from ..machine import kinematics as kin
+from ..output import csvtable
+from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS
 
 EXTENSION_COLUMNS = tuple(f"e{i}" for i in range(1, 7))
 
@@ -38,47 +38,6 @@ def _open_input(path: str | None):
         raise InputError(f"cannot open: {exc.strerror}", path) from None
     with f:
         yield f, path
-
-
-def register_machine(sub: argparse._SubParsersAction) -> None:
-    """``hexapod machine show|check|list``."""
-    p = sub.add_parser("machine", help="show, check or list machine files")
-    msub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-    show = msub.add_parser("show", help="print a resolved machine (preset or file) as TOML")
-    show.add_argument("name", metavar="NAME|FILE")
-    show.set_defaults(func=_machine_show)
-    check = msub.add_parser("check", help="validate a machine file (exit 2 when invalid)")
-    check.add_argument("name", metavar="FILE")
-    check.set_defaults(func=_machine_check)
-    lst = msub.add_parser("list", help="list the presets shipped with the package")
-    lst.set_defaults(func=_machine_list)
-
-
-def _machine_show(args: argparse.Namespace) -> int:
-    sys.stdout.write(machine_mod.load(args.name).to_toml())
-    return 0
-
-
-def _machine_check(args: argparse.Namespace) -> int:
-    m = machine_mod.load(args.name)
-    problems = checks.home_report(m)
-    if problems:
-        for field, msg in problems:
-            print(InputError(msg, args.name, field=field), file=sys.stderr)
-        return 2
-    lengths = kin.inverse(m, m.home)[0]
-    cond = kin.condition(m, m.home)[0]
-    print(
-        f"{args.name}: ok: machine {m.name!r}, legs {m.min_length:g}..{m.max_length:g} mm, "
-        f"home legs {lengths.min():.3f}..{lengths.max():.3f} mm, home condition {cond:.3f}"
-    )
-    return 0
-
-
-def _machine_list(args: argparse.Namespace) -> int:
-    for name in machine_mod.presets():
-        print(f"{name}\t{machine_mod.load(name).spec.description}")
-    return 0
 
 
 def register_ik(sub: argparse._SubParsersAction) -> None:
@@ -194,54 +153,4 @@ def _fk(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 1
-    return 0
-
-
-def register_parse(sub: argparse._SubParsersAction) -> None:
-    """``hexapod parse``: G-code in, canonical moves out as NDJSON."""
-    p = sub.add_parser(
-        "parse",
-        help="interpret a G-code program and print its canonical moves as NDJSON",
-        description="Read an RS-274/NGC program (.nc .ngc .tap .gcode) as LinuxCNC does and "
-        "write one JSON object per canonical move: line, kind, end, feed (and for arcs "
-        "center, plane, direction, turns). Warnings and errors go to stderr as "
-        "FILE:LINE:COL: warning|error: MESSAGE; bad input exits 2.",
-    )
-    p.add_argument("program", metavar="PROGRAM")
-    p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
-    p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
-    p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file (work offsets, G28/G30)")
-    p.add_argument(
-        "--machine",
-        "-m",
-        metavar="NAME|FILE",
-        help="start at this machine's home position, as hexapod post does (default: "
-        "LinuxCNC's start at X0 Y0 Z0 A0 B0 C0)",
-    )
-    p.set_defaults(func=_parse)
-
-
-def _parse(args: argparse.Namespace) -> int:
-    import json
-
-    from .gcode import parse_file, read_var_file
-
-    params = read_var_file(args.var) if args.var else None
-    start = None
-    if args.machine:
-        from . import machine, posemap
-
-        start = posemap.home_position(machine.load(args.machine))
-    moves = parse_file(
-        args.program,
-        strict=args.strict,
-        block_delete=args.block_delete,
-        parameters=params,
-        warn=lambda w: print(w, file=sys.stderr),
-        position=start,
-    )
-    write = sys.stdout.write
-    dumps = json.JSONEncoder(separators=(",", ":")).encode
-    for move in moves:
-        write(dumps(move.as_dict()) + "\n")
     return 0

@@ -27,10 +27,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import Move
-from .compiled import compiled
-from .kernels import leg_rates
-from .machine import Machine
+from ..canon import Move
+from ..machine import Machine
+from ..machine.kernels import leg_rates
+from ..runtime.compiled import compiled
 from .path import BUFFER, KIND_BLEND, KIND_HOLD, Pieces, evaluate, path_blocks, point
 from .topp import solve
 

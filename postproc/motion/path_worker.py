@@ -15,10 +15,10 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator
 
+from ..runtime.processes import keep_freed_memory, worker_context
+from ..runtime.ring import Ring
 from .path import BLOCK_PIECES, PIECE_ROWS, Pieces, path_blocks
-from .processes import keep_freed_memory, worker_context
 from .program import Program
-from .ring import Ring
 
 AHEAD = 3
 """Blocks the path worker may have built and the planner not yet taken (the ring's

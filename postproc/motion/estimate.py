@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import Arc, Dwell, Feed, Move, Rapid
-from .machine import Machine
+from ..canon import Arc, Dwell, Feed, Move, Rapid
+from ..machine import Machine
 
 
 @dataclass

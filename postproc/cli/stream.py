@@ -8,14 +8,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from . import machine as machine_mod
-from .cli_bus import add_bus_arguments, bus_config_of
-from .cli_fixture import add_fixture_argument, fixture_of
-from .errors import InputError
-from .pipeline import Options, checked_job
+from .. import machine as machine_mod
+from ..errors import InputError
+from ..pipeline import Options, checked_job
+from .options import add_bus_arguments, add_fixture_argument, bus_config_of, fixture_of
 
 if TYPE_CHECKING:
-    from .canbus.master import MasterConfig
+    from ..canbus.master import MasterConfig
 
 
 def add_master_arguments(p: argparse.ArgumentParser) -> None:
@@ -91,7 +90,7 @@ def node_ids(text: str) -> tuple[int, ...]:
 
 def master_config_of(args: argparse.Namespace, lockstep: bool = False) -> MasterConfig:
     """The master's options (shared with ``hexapod hil``)."""
-    from .canbus.master import MasterConfig  # the bus stack loads for the commands using it
+    from ..canbus.master import MasterConfig  # the bus stack loads for the commands using it
 
     if args.following_window <= 0:
         raise InputError("--following-window must be positive", "--following-window")
@@ -118,10 +117,10 @@ def job_of(args: argparse.Namespace) -> tuple[machine_mod.Machine, Options]:
 
 
 def _stream(args: argparse.Namespace) -> int:
-    from .canbus import protocol as p
-    from .canbus.bus import open_bus
-    from .canbus.master import Master, StreamError
-    from .tracking import Tracker, stream_tracked
+    from ..canbus import protocol as p
+    from ..canbus.bus import open_bus
+    from ..canbus.master import Master, StreamError
+    from ..checks.tracking import Tracker, stream_tracked
 
     m, opts = job_of(args)
     job = checked_job(args.program, m, opts)

@@ -18,8 +18,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 
-from . import __version__
-from .errors import InputError, Refused
+from .. import __version__
+from ..errors import InputError, Refused
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,7 +55,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
             return 130
         raise
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

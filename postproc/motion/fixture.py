@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .canon import Arc, Dwell, Event, Feed, Move, Rapid
-from .errors import InputError
+from ..canon import Arc, Dwell, Event, Feed, Move, Rapid
+from ..errors import InputError
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from .compiled import compiled
+from ..runtime.compiled import compiled
 from .kernels import euler_of, rotation_of
-from .machine import Machine
+from .model import Machine
 
 
 def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:

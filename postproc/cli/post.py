@@ -8,14 +8,14 @@ import os
 import sys
 from pathlib import Path
 
-from . import machine as machine_mod
-from .cli_fixture import add_fixture_argument, fixture_of
-from .errors import InputError
-from .pipeline import Job, Options
-from .sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
-from .trajectory import RATE_HZ
+from .. import machine as machine_mod
+from ..errors import InputError
+from ..motion.trajectory import RATE_HZ
+from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
+from ..pipeline import Job, Options
+from .options import add_fixture_argument, fixture_of
 
-DEMO = Path(__file__).with_name("demo") / "pocket.ngc"
+DEMO = Path(__file__).parents[1] / "demo" / "pocket.ngc"
 
 
 def register_post(sub: argparse._SubParsersAction) -> None:
@@ -66,8 +66,8 @@ def register_post(sub: argparse._SubParsersAction) -> None:
 
 def run_post(args: argparse.Namespace) -> int:
     """Run the job, write what was asked, print a summary; the exit status says if it fits."""
-    from .gcode import read_var_file
-    from .plot import Envelope, plot_extensions
+    from ..gcode import read_var_file
+    from ..output.plot import Envelope, plot_extensions
 
     if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
         raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")

@@ -1,11 +1,13 @@
-"""The CAN bus options of every bus-using command, parsed into a :class:`BusConfig`."""
+"""The options several commands share: the CAN bus (parsed into a :class:`BusConfig`) and
+``--fixture X,Y,Z[,C]`` (parsed into a :class:`Fixture`)."""
 
 from __future__ import annotations
 
 import argparse
 
-from .canbus.bus import BusConfig, resolve
-from .errors import InputError
+from ..canbus.bus import BusConfig, resolve
+from ..errors import InputError
+from ..motion.fixture import Fixture
 
 
 def add_bus_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,3 +34,18 @@ def bus_config_of(args: argparse.Namespace, channel: str | None = None) -> BusCo
         key, value = item.split("=", 1)
         options[key.strip()] = int(value) if value.strip().isdigit() else value.strip()
     return resolve(args.interface, args.channel or channel, args.bitrate, options)
+
+
+def add_fixture_argument(p: argparse.ArgumentParser) -> None:
+    """``--fixture X,Y,Z[,C]`` (shared by post, stream and hil)."""
+    p.add_argument(
+        "--fixture",
+        metavar="X,Y,Z[,C]",
+        help="where the program's zero sits on the plate (mm, plate frame; C deg about its "
+        "normal), after the program's own offsets; see `hexapod place` (default: 0,0,0)",
+    )
+
+
+def fixture_of(args: argparse.Namespace) -> Fixture:
+    """The parsed ``--fixture`` (the identity when not given)."""
+    return Fixture.parse(args.fixture) if args.fixture else Fixture()

@@ -4,7 +4,7 @@ A machine file states the joint layout, the actuator limits, the joint cone
 limits, the home pose, the fixed tool tip and the controller cycle. Units are
 in every key's name (``_mm``, ``_deg``, ``_mm_s``, ``_mm_s2``, ``_ms``).
 ``load(name_or_path)`` returns a resolved :class:`Machine` (numpy arrays, radians
-nowhere); presets ship inside the package under ``postproc/presets``.
+nowhere); presets ship inside the package under ``postproc/machine/presets``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .errors import InputError
+from ..errors import InputError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -332,7 +332,7 @@ def _toml_position(msg: str) -> tuple[int | None, int | None]:
 
 def presets() -> list[str]:
     """Names of the machine files shipped in the package."""
-    folder = resources.files("postproc") / "presets"
+    folder = resources.files("postproc.machine") / "presets"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -341,7 +341,7 @@ def load(name_or_path: str | Path) -> Machine:
     name = str(name_or_path)
     path = Path(name)
     if name in presets() and not path.exists():
-        ref = resources.files("postproc") / "presets" / f"{name}.toml"
+        ref = resources.files("postproc.machine") / "presets" / f"{name}.toml"
         return from_toml(ref.read_text(encoding="utf-8"), f"preset:{name}")
     if not path.is_file():
         known = ", ".join(presets())

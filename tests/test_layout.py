@@ -1,0 +1,178 @@
+"""The package's layout: stages that import only the stages below them, public names that
+kept working through the move into stage folders, and the legs it made unchanged by it."""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from postproc.cli.main import main
+from postproc.cli.post import DEMO
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "postproc"
+
+# The stages of the main job, lowest first: a module may import its own stage and the
+# stages of lower layers only (stages on one layer know nothing of each other).
+LAYERS = {
+    "runtime": 0,
+    "errors": 0,
+    "canon": 0,
+    "machine": 1,
+    "gcode": 1,
+    "motion": 2,
+    "checks": 3,
+    "output": 4,
+    "canbus": 4,
+    "pipeline": 5,
+    "placement": 6,
+    "cli": 7,
+}
+
+# sha256 of the legs and poses `hexapod post` wrote at e858c03, the commit before the
+# files moved into their stage folders (numpy's .npy arrays: t, line, l1..l6; and
+# t, line, x..yaw), and of the generated program itself.
+BEFORE_THE_MOVE = {
+    "demo": (
+        "23091266debdc0e64d4c8a6f0490cf63b667e67ab054b83a2490ccb539868452",
+        "7d784076f6ed4c37a11a19fa130e630322337e0229794626c17f5605a2ba2941",
+    ),
+    "cam100k": (
+        "d4fbe1a7020a71a04c6b61849cf057f63402b509ef4a5fae79bb43fd344d6e67",
+        "e16b5be744fcae3cda82059b852eaa8c91666d6ce30f9e3bafa394420e3daf62",
+    ),
+}
+CAM100K_PROGRAM = "e909a2a77e2681f65582a88e51c0f130e845d8a1efaf47262b7e4a918a0a4643"
+
+
+def _module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path, root: Path) -> list[tuple[int, str]]:
+    """(line, absolute module) of every import in a module, relative ones resolved; a
+    ``from PACKAGE import NAME`` counts as an import of ``PACKAGE.NAME`` where that is a
+    module of the tree."""
+    mod = _module_name(path, root)
+    package = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join([*base, node.module] if node.module else base)
+            else:
+                target = node.module or ""
+            for a in node.names:
+                sub = root / f"{target}.{a.name}".replace(".", "/")
+                is_module = sub.with_suffix(".py").exists() or sub.is_dir()
+                found.append((node.lineno, f"{target}.{a.name}" if is_module else target))
+    return found
+
+
+def _stage(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if parts[0] == "postproc" and len(parts) > 1 else None
+
+
+def _slips(root: Path) -> list[str]:
+    """Every import in ``root/postproc`` of a stage on the same layer or above, or of
+    ``service`` or ``hil_sim``, as ``FILE:LINE: ...``."""
+    slips = []
+    package = root / "postproc"
+    for path in sorted(package.rglob("*.py")):
+        if path == package / "__init__.py":
+            continue  # the package's face: it only names what the stages hold
+        here = _stage(_module_name(path, root))
+        for line, target in _imports(path, root):
+            where = f"{path.relative_to(root)}:{line}"
+            if target.split(".")[0] in ("service", "hil_sim"):
+                slips.append(f"{where}: postproc imports {target}")
+            there = _stage(target)
+            if there is not None and there != here and LAYERS[there] >= LAYERS[here]:
+                slips.append(f"{where}: {here} imports {target}")
+    return slips
+
+
+def test_every_module_of_postproc_belongs_to_a_stage():
+    for path in PACKAGE.rglob("*.py"):
+        if path != PACKAGE / "__init__.py":
+            assert _stage(_module_name(path, ROOT)) in LAYERS, path
+
+
+def test_no_stage_imports_a_stage_above_it_or_beside_it():
+    assert _slips(ROOT) == []
+
+
+def test_the_layering_check_sees_each_kind_of_slip(tmp_path):
+    """The check itself, on a small tree: an import up a layer, one across a layer, one of
+    the service, relative and absolute, are each found at their line."""
+    for rel in ("postproc/machine", "postproc/gcode", "postproc/motion"):
+        (tmp_path / rel).mkdir(parents=True)
+        (tmp_path / rel / "__init__.py").write_text("")
+    (tmp_path / "postproc/__init__.py").write_text("")
+    (tmp_path / "postproc/pipeline.py").write_text("")
+    (tmp_path / "postproc/machine/model.py").write_text("import math\nfrom ..pipeline import Job\n")
+    (tmp_path / "postproc/gcode/reader.py").write_text("from postproc.machine import model\n")
+    (tmp_path / "postproc/motion/path.py").write_text(
+        "from ..gcode import reader\nfrom .. import machine\nimport service.app\n"
+    )
+    assert _slips(tmp_path) == [
+        "postproc/gcode/reader.py:1: gcode imports postproc.machine.model",
+        "postproc/machine/model.py:2: machine imports postproc.pipeline",
+        "postproc/motion/path.py:3: postproc imports service.app",
+    ]
+
+
+def test_each_stage_folder_says_what_it_takes_and_gives():
+    for folder in sorted(p for p in PACKAGE.iterdir() if (p / "__init__.py").exists()):
+        doc = ast.get_docstring(ast.parse((folder / "__init__.py").read_text()))
+        assert doc and len(doc.split()) >= 8, folder
+
+
+def test_the_public_names_keep_working():
+    import postproc
+    import postproc.gcode
+    import postproc.machine
+    import postproc.pipeline
+    from postproc import kinematics
+    from postproc.machine import kinematics as moved
+
+    assert kinematics is moved is postproc.kinematics
+    assert callable(postproc.kinematics.inverse) and callable(postproc.kinematics.forward)
+    assert callable(postproc.gcode.parse_file)
+    m = postproc.machine.load("paper")
+    assert isinstance(m, postproc.machine.Machine)
+    assert postproc.pipeline.Job and postproc.pipeline.Options
+    with pytest.raises(AttributeError):
+        _ = postproc.no_such_name
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(np.ascontiguousarray(np.load(path)).tobytes()).hexdigest()
+
+
+def test_the_legs_are_those_written_before_the_move(tmp_path):
+    """Moves only: the demo's and a generated 100 k-line program's legs and poses are the
+    bytes the commit before the move wrote."""
+    path = ROOT / "benchmarks" / "post.py"  # its CAM-like generator (benchmarks/ is no package)
+    spec = importlib.util.spec_from_file_location("benchmark_post", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cam = tmp_path / "cam100k.ngc"
+    bench.write_program(cam, 100_000)
+    assert hashlib.sha256(cam.read_bytes()).hexdigest() == CAM100K_PROGRAM
+    for name, program in (("demo", DEMO), ("cam100k", cam)):
+        legs, poses = tmp_path / f"{name}.npy", tmp_path / f"{name}-poses.npy"
+        assert main(["post", str(program), "-o", str(legs), "--poses", str(poses)]) == 0
+        assert (_sha(legs), _sha(poses)) == BEFORE_THE_MOVE[name], name
