@@ -1,10 +1,18 @@
 """G-code front-end throughput: lines/s of parse_file to canonical moves, and peak memory.
 
-Run: python benchmarks/gcode.py [--lines 200000] [--big 2000000]
+Run: python benchmarks/gcode.py [--lines 200000] [--big 2000000] [--baseline DIR]
 Generates a program (85 % G1 XYZF, 15 % G2/G3 with IJ, a continuous toolpath
 with 4-decimal coordinates as CAM writes them), times parse_file over it and
 prints the peak RSS of a fresh process parsing 200 k and 2 M lines. When
 pygcode is importable, it times pygcode on a slice of the same program.
+
+Side by side (each pair started together, one process per core, the median of the
+pairs' ratios quoted, so a drifting machine speed cancels): with ``--baseline DIR``
+(a checkout of an earlier revision) parse_file here against parse_file there on the
+same 300 k plain lines; where LinuxCNC's ``rs274`` is installed, a whole ``parse_file``
+process against a whole ``rs274 -g`` process on those lines, and on a loop-heavy
+program (a ``while`` of 200 k iterations computing X and Y with SIN/COS and moving to
+them).
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 
@@ -81,10 +90,91 @@ def time_pygcode(path: Path, limit: int) -> float | None:
     return limit / (time.perf_counter() - t)
 
 
+LOOP = """G21 G90 G17 F1000
+#<i> = 0
+o100 while [#<i> LT {n}]
+  #<x> = [50 * COS[#<i> * 0.01]]
+  #<y> = [50 * SIN[#<i> * 0.01]]
+  G1 X#<x> Y#<y>
+  #<i> = [#<i> + 1]
+o100 endwhile
+M2
+"""
+PARSE = (
+    "import sys, time\n"
+    "sys.path.insert(0, sys.argv[2])\n"
+    "from postproc.gcode import parse_file\n"
+    "t = time.perf_counter()\n"
+    "for _ in parse_file(sys.argv[1]): pass\n"
+    "print(time.perf_counter() - t)\n"
+)
+"""A fresh process that parses argv[1] with the postproc found in argv[2] and prints the
+seconds the parse took (its import excluded)."""
+
+
+def _median(values: list[float]) -> float:
+    v = sorted(values)
+    return v[len(v) // 2]
+
+
+def paired(a: list[str], b: list[str], runs: int, inner: bool = False) -> tuple:
+    """(median A s, median B s, median A/B) over runs of A and B started together, one
+    per core, so both see the same moment of a machine whose speed drifts; ``inner``
+    takes each process's own printed figure, else its wall time."""
+    for cmd in (a, b):  # warm: compiled kernels cached, files in the page cache
+        subprocess.run(cmd, capture_output=True, check=False)
+
+    def one(cmd: list[str]) -> float:
+        t = time.perf_counter()
+        out = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t
+        return float(out.stdout.strip().splitlines()[-1]) if inner else wall
+
+    ta, tb, ratio = [], [], []
+    with ThreadPoolExecutor(2) as pool:
+        for _ in range(runs):
+            x, y = pool.map(one, (a, b))
+            ta.append(x)
+            tb.append(y)
+            ratio.append(x / y)
+    return _median(ta), _median(tb), _median(ratio)
+
+
+def side_by_side(tmp: str, baseline: str | None, runs: int) -> None:
+    """The comparisons with an earlier revision and with rs274 (see the module doc)."""
+    import shutil
+
+    here = str(Path(__file__).resolve().parents[1])
+    plain = Path(tmp, "plain300k.ngc")
+    write_program(plain, 300_000, seed=7)
+    ours = [sys.executable, "-c", PARSE, str(plain), here]
+    if baseline:
+        then = [sys.executable, "-c", PARSE, str(plain), baseline]
+        a, b, r = paired(ours, then, runs, inner=True)
+        print(f"parse_file 300k plain lines: {a:.3f} s here, {b:.3f} s at {baseline}: {r:.3f}x")
+    rs274 = shutil.which("rs274")
+    if rs274 is None:
+        print("rs274: not installed (apt-get install linuxcnc-uspace to compare)")
+        return
+    var = Path(tmp, "p.var")
+    var.write_text("5220\t1.000000\n")
+    tbl = Path(tmp, "p.tbl")
+    tbl.write_text("T1 P1\n")
+    loop = Path(tmp, "loop.ngc")
+    loop.write_text(LOOP.format(n=200_000))
+    for name, path in (("300k plain lines", plain), ("while loop, 200k iterations", loop)):
+        mine = [sys.executable, "-c", PARSE, str(path), here]
+        theirs = [rs274, "-v", str(var), "-t", str(tbl), "-g", str(path)]
+        a, b, r = paired(mine, theirs, runs)
+        print(f"{name}: parse_file process {a:.2f} s, rs274 -g {b:.2f} s (wall): {r:.2f}x")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lines", type=int, default=200_000)
     ap.add_argument("--big", type=int, default=2_000_000)
+    ap.add_argument("--baseline", metavar="DIR", help="a checkout of an earlier revision")
+    ap.add_argument("--runs", type=int, default=5, help="pairs of the side-by-side runs")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         small, big = Path(tmp, "small.ngc"), Path(tmp, "big.ngc")
@@ -103,6 +193,7 @@ def main() -> None:
             print("pygcode: not importable (pip install pygcode to compare)")
         else:
             print(f"pygcode Machine.process_block: {rate:,.0f} lines/s (same program, 20k lines)")
+        side_by_side(tmp, args.baseline, args.runs)
 
 
 if __name__ == "__main__":

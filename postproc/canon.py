@@ -167,13 +167,15 @@ class Dwell(Move):
 class Event(Move):
     """A non-motion command passed through in program order.
 
-    Names: ``message`` (value: text), ``spindle_speed`` (rpm), ``spindle``
-    (``cw``/``ccw``/``off``), ``tool_select`` (T), ``tool_change`` (tool number),
-    ``set_tool`` (M61 Q), ``coolant`` (``mist``/``flood``/``off``),
-    ``tool_length_offset`` (H, or None for G49), ``override`` (M48-M53 code),
-    ``io`` (M62-M68 code), ``program_stop`` (M0), ``optional_stop`` (M1),
-    ``pallet_change`` (M60), ``program_end`` (M2 or M30), ``mcode`` (an unknown
-    M-code, value: its number).
+    Names: ``message`` (value: text; MSG), ``debug`` (DEBUG text), ``spindle_speed``
+    (rpm), ``spindle`` (``cw``/``ccw``/``off``), ``spindle_mode`` (``rpm``/``css``),
+    ``spindle_orient`` (M19 R), ``tool_select`` (T), ``tool_change`` (the tool now in
+    the spindle), ``set_tool`` (M61 Q), ``tool_offset`` (the tool length offset now in
+    use: ``{"tool": number or None, "offset": [x, y, z]}`` in mm, LinuxCNC's axes, the
+    tool along −Z), ``tool_table`` (G10 L1/L10/L11 changed that tool), ``coolant``
+    (``mist``/``flood``/``off``), ``override`` (M48-M53 code), ``io`` (M62-M68 code),
+    ``program_stop`` (M0), ``optional_stop`` (M1), ``pallet_change`` (M60),
+    ``program_end`` (M2 or M30), ``mcode`` (an unknown M-code, value: its number).
     """
 
     __slots__ = ("name", "value")

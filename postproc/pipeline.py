@@ -25,17 +25,21 @@ from threadpoolctl import threadpool_limits
 from .canon import Move
 from .checks.limits import Checker, Span, Stats
 from .errors import Refused
-from .gcode import GCodeWarning
+from .gcode import GCodeWarning, ToolTable, read_tool_table
+from .gcode.inifile import IniSettings
+from .gcode.interpreter import MAX_BLOCKS
 from .machine import Machine, posemap
 from .machine import kinematics as kin
 from .motion.fixture import Fixture
 from .motion.path import path_blocks
 from .motion.path_worker import remote_path_blocks
-from .motion.program import Program
+from .motion.program import Program, ToolUse
 from .motion.trajectory import Planner
 from .runtime.processes import keep_freed_memory, worker_context
 from .runtime.ring import Ring
 
+TOOLS_KEPT = 1000
+"""Tool offsets taken into use that the report lists (it counts them all)."""
 FIT_FEED_NOTE = (
     "note: --fit-feed is no longer needed: the planner keeps every leg within its speed "
     "and acceleration limits and the report lists the lines it slowed"
@@ -53,6 +57,8 @@ class Frame(NamedTuple):
     """Top-plate poses (n, 6): x, y, z mm; roll, pitch, yaw deg."""
     lengths: NDArray[np.float64]
     """Leg lengths (n, 6), joint to joint, mm."""
+    tip: NDArray[np.float64]
+    """The tool tip (n, 3) each sample is cut with, in the base frame, mm."""
 
 
 @dataclass
@@ -70,6 +76,21 @@ class Options:
     path) runs in one worker process and the checks in another, beside the planner."""
     fixture: Fixture = field(default_factory=Fixture)
     """Where the program's zero sits on the plate (docs/placement.md)."""
+    tools: ToolTable | None = None
+    """The tool table (None: the machine file's, else none: every tool of length 0)."""
+    subroutine_path: tuple[str, ...] = ()
+    """Folders ``o<name> call`` looks in after the program's own, before the machine's."""
+    max_blocks: int = MAX_BLOCKS
+    """Blocks that loops and calls may run (beyond the program's own lines)."""
+    var_in: str | None = None
+    """The parameter file ``parameters`` came from: what ``var_out`` lists."""
+    var_out: str | None = None
+    """Where the parameters are written when the program has run to its end."""
+    own_folder: bool = True
+    """``o<name> call`` looks in the program file's own folder first (a server's folder
+    of uploads is not a library: False there)."""
+    ini: IniSettings | None = None
+    """A LinuxCNC INI file's settings: INI variables and its subroutine path."""
 
 
 @dataclass
@@ -81,6 +102,9 @@ class Result:
     slowed: dict[int, float] = field(default_factory=dict)
     """Line → percent of its programmed feed reached, for the (at most 1000) most slowed."""
     slowed_count: int = 0
+    tools: list[ToolUse] = field(default_factory=list)
+    """The tool offsets taken into use, in program order (the first TOOLS_KEPT)."""
+    tool_count: int = 0
     duration: float = 0.0
     samples: int = 0
     stats: Stats | None = None
@@ -121,6 +145,9 @@ class Job:
         self.start = tuple(float(v) for v in posemap.home_position(machine))
         self.result = Result()
         opts = self.options
+        tools = opts.tools
+        if tools is None and machine.tool_table is not None:
+            tools = read_tool_table(machine.tool_table)
         self.reading = Program(
             str(program),
             text,
@@ -129,6 +156,14 @@ class Job:
             block_delete=opts.block_delete,
             parameters=opts.parameters,
             fixture=opts.fixture,
+            tools=tools,
+            subroutine_path=(*opts.subroutine_path, *map(str, machine.subroutine_path)),
+            max_blocks=opts.max_blocks,
+            curve_tolerance=machine.spec.motion.blend_tolerance_mm,
+            var_in=opts.var_in,
+            var_out=opts.var_out,
+            own_folder=opts.own_folder,
+            ini=opts.ini,
         )
         self.program_start = self.reading.position_of(self.start)
 
@@ -142,19 +177,31 @@ class Job:
         """The checked sample stream of the whole program."""
         m = self.machine
         warnings: list[str] = [FIT_FEED_NOTE] if self.options.fit_feed else []
+        r = self.result
+        r.tools, r.tool_count = [], 0
+
+        def tool(use: ToolUse) -> None:
+            r.tool_count += 1
+            if len(r.tools) < TOOLS_KEPT:
+                r.tools.append(use)
+
         planner = Planner(m, rate_hz=self.options.rate_hz, start=self.start)
         remote = self.options.workers > 1
         checks: _Checks = _ProcessChecks(m, planner.dt) if remote else _InlineChecks(m, planner.dt)
         keep_freed_memory()
         if remote:  # the path stage in a second process, beside the planner
-            path = remote_path_blocks(self.reading, planner.limits, self.start, warnings.append)
+            path = remote_path_blocks(
+                self.reading, planner.limits, self.start, m, warnings.append, tool
+            )
         else:
-            moves = self.reading.placed_moves(self.start, lambda w: warnings.append(str(w)))
-            path = path_blocks(moves, planner.limits, self.start)
+            moves = self.reading.placed_moves(self.start, lambda w: warnings.append(str(w)), tool)
+            path = path_blocks(moves, planner.limits, self.start, m)
         try:
             for block in planner.timed(path):
-                lengths, pose = checks.take(block.t, block.line, block.pos)
-                yield Frame(block.t, block.line, block.pos, pose.T, lengths.T)
+                n = len(block.t)
+                lengths, pose = checks.take(block.t, block.line, block.pos, block.tip)
+                tip = block.tip if block.tip is not None else np.broadcast_to(m.tool_tip, (n, 3))
+                yield Frame(block.t, block.line, block.pos, pose.T, lengths.T, tip)
                 if self.progress is not None:
                     self.progress(int(block.line[-1]), float(block.t[-1]))
             spans, stats, limits = checks.finish()
@@ -163,7 +210,6 @@ class Job:
             raise
         finally:
             path.close()
-        r = self.result
         r.spans = spans
         r.stats = stats
         r.limits = limits
@@ -226,6 +272,18 @@ class Job:
             "clearance_bound": None if math.isinf(st.clearance_bound) else st.clearance_bound,
             "violations": [s.as_dict() for s in r.spans],
             "warnings": r.warnings,
+            "tools": {
+                "count": r.tool_count,
+                "uses": [
+                    {
+                        "line": u.line,
+                        "tool": u.tool,
+                        "offset_mm": list(u.offset),
+                        "tip_mm": [float(v) for v in m.tip_at(np.array(u.offset))],
+                    }
+                    for u in r.tools
+                ],
+            },
             "slowed": {
                 "count": r.slowed_count,
                 "lines": [
@@ -236,17 +294,23 @@ class Job:
 
 
 def map_block(
-    m: Machine, pos: NDArray[np.float64], with_poses: bool = True
+    m: Machine,
+    pos: NDArray[np.float64],
+    with_poses: bool = True,
+    tip: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray, NDArray, NDArray | None]:
-    """Features (12, n), leg lengths (6, n) and poses (6, n) of positions (n, 6)."""
-    feats = posemap.features(m, pos)
+    """Features (12, n), leg lengths (6, n) and poses (6, n) of positions (n, 6) cut with
+    tool tips ``tip`` (n, 3; None: ``tool.tip_mm``)."""
+    feats = posemap.features(m, pos, tip)
     return feats, kin.leg_lengths(m, feats), posemap.poses(m, feats) if with_poses else None
 
 
 class _Checks:
     """Where the checks of one pass run (here, or in a worker process)."""
 
-    def take(self, t: NDArray, line: NDArray, pos: NDArray) -> tuple[NDArray, NDArray]:
+    def take(
+        self, t: NDArray, line: NDArray, pos: NDArray, tip: NDArray | None
+    ) -> tuple[NDArray, NDArray]:
         """Check a block (or hand it to the worker); its leg lengths and poses (6, n)."""
         raise NotImplementedError
 
@@ -263,8 +327,8 @@ class _InlineChecks(_Checks):
         self.m = m
         self.checker = Checker(m, dt)
 
-    def take(self, t, line, pos):
-        feats = posemap.features(self.m, pos)
+    def take(self, t, line, pos, tip):
+        feats = posemap.features(self.m, pos, tip)
         pose = posemap.poses(self.m, feats)
         return self.checker.update(t, line, pose, feats), pose
 
@@ -355,12 +419,12 @@ class _ProcessChecks(_Checks):
         inbox.close()
         outbox.close()
 
-    def take(self, t, line, pos):
+    def take(self, t, line, pos, tip):
         def waiting() -> None:
             if not self.proc.is_alive():
                 self._failed()
 
-        feats, lengths, pose = map_block(self.m, pos)  # what the frame needs
+        feats, lengths, pose = map_block(self.m, pos, tip=tip)  # what the frame needs
         slot = self.ring.put({"t": t, "line": line, "feats": feats, "pose": pose}, waiting)
         try:
             self.send_end.send(slot)

@@ -78,6 +78,9 @@ goes on; less is not worth another full post."""
 SHIFT = 1.0
 """mm the start is moved by to find which axes a program has not named yet."""
 UNSET = 255
+ROW = 21
+"""Columns of a kept sample: position (6), carried axes (6), unplaced leg lengths (6)
+and the tool tip (3)."""
 
 
 def _directions() -> NDArray[np.float64]:
@@ -139,22 +142,31 @@ class Samples:
     """Planned samples in unplaced program coordinates, each with its neighbours.
 
     ``prev``, ``here``, ``next`` (n, 6) are consecutive samples ``dt`` apart;
-    ``carried`` (n, 6) is 1 on the axes that still carry the start at ``here``.
+    ``carried`` (n, 6) is 1 on the axes that still carry the start at ``here``;
+    ``tip`` (n, 3, 3) holds the tool tip of prev, here and next (base frame, mm).
     """
 
     prev: NDArray[np.float64]
     here: NDArray[np.float64]
     next: NDArray[np.float64]
     carried: NDArray[np.float64]
+    tip: NDArray[np.float64]
     dt: float
 
     def extend(self, other: Samples) -> Samples:
         return Samples(
             *(
-                np.vstack([getattr(self, k), getattr(other, k)])
-                for k in ("prev", "here", "next", "carried")
+                np.concatenate([getattr(self, k), getattr(other, k)])
+                for k in ("prev", "here", "next", "carried", "tip")
             ),
             self.dt,
+        )
+
+    @staticmethod
+    def of(trip: NDArray[np.float64], dt: float) -> Samples:
+        """From triplets (n, 3, ROW): position, carried, lengths, tip per sample."""
+        return Samples(
+            trip[:, 0, :6], trip[:, 1, :6], trip[:, 2, :6], trip[:, 1, 6:12], trip[:, :, 18:21], dt
         )
 
 
@@ -170,7 +182,8 @@ class _Reducer:
         self.gid = np.empty(0, dtype=np.int64)
 
     def add(self, rows: NDArray[np.float64]) -> None:
-        """rows (n, 18): position, carried mask and unplaced leg lengths per sample."""
+        """rows (n, ROW): position, carried mask, unplaced leg lengths and tool tip per
+        sample."""
         # the first sample is its own predecessor (the bed stands still before it)
         full = np.vstack([rows[:1] if self.carry is None else self.carry, rows])
         self.carry = full[-2:]
@@ -190,7 +203,7 @@ class _Reducer:
             self.parts.append(trip)
             return
         if not self.reduced:  # too long to keep whole: reduce what is held, and go on so
-            held = np.concatenate(self.parts) if self.parts else np.empty((0, 3, 18))
+            held = np.concatenate(self.parts) if self.parts else np.empty((0, 3, ROW))
             self.parts, self.reduced = [], True
             self.keys, self.gid = _extremes(held, np.arange(len(held)) // self.group)
         keys, gid = _extremes(trip, index // self.group)
@@ -203,7 +216,7 @@ class _Reducer:
     def triplets(self) -> NDArray[np.float64]:
         if self.reduced:
             return self.keys
-        return np.concatenate(self.parts) if self.parts else np.empty((0, 3, 18))
+        return np.concatenate(self.parts) if self.parts else np.empty((0, 3, ROW))
 
 
 def _extremes(trip: NDArray, gid: NDArray) -> tuple[NDArray, NDArray]:
@@ -321,14 +334,11 @@ def path_samples(job: Job) -> tuple[Samples, _Carried]:
     planner = Planner(m, rate_hz=job.options.rate_hz, start=start)
     red = _Reducer()
     for block in planner.samples(carried.moves()):
-        lengths = map_block(m, block.pos, with_poses=False)[1].T
-        red.add(np.hstack([block.pos, carried.share(block.line, block.pos), lengths]))
+        tip = np.broadcast_to(m.tool_tip, (len(block.t), 3)) if block.tip is None else block.tip
+        lengths = map_block(m, block.pos, with_poses=False, tip=block.tip)[1].T
+        red.add(np.hstack([block.pos, carried.share(block.line, block.pos), lengths, tip]))
     red.finish()
-    trip = red.triplets()
-    return (
-        Samples(trip[:, 0, :6], trip[:, 1, :6], trip[:, 2, :6], trip[:, 1, 6:12], planner.dt),
-        carried,
-    )
+    return Samples.of(red.triplets(), planner.dt), carried
 
 
 class Objective:
@@ -358,13 +368,14 @@ class Objective:
     def samples(self, s: Samples) -> None:
         self._samples = s
         n = len(s.here)
-        rows = np.zeros((n, 3, 18))
+        rows = np.zeros((n, 3, ROW))
         rows[:, 0, :6], rows[:, 1, :6], rows[:, 2, :6] = s.prev, s.here, s.next
         rows[:, :, 6:12] = s.carried[:, None, :]
+        rows[:, :, 18:21] = s.tip
         if n:
-            rows[:, 1, 12:] = map_block(self.m, s.here, with_poses=False)[1].T
+            rows[:, 1, 12:18] = map_block(self.m, s.here, False, s.tip[:, 1])[1].T
         core, _ = _extremes(rows, np.arange(n) * CORE_GROUPS // max(n, 1))
-        self.core = Samples(core[:, 0, :6], core[:, 1, :6], core[:, 2, :6], core[:, 1, 6:12], s.dt)
+        self.core = Samples.of(core, s.dt)
 
     def positions(self, f: Fixture, s: Samples, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """Plate positions of unplaced samples p under f (carried axes follow the start)."""
@@ -382,7 +393,7 @@ class Objective:
         if n == 0:
             return dict.fromkeys(LIMITS, math.inf)
         pos = np.vstack([self.positions(f, s, p) for p in (s.prev, s.here, s.next)])
-        _, lengths, poses = map_block(m, pos)
+        _, lengths, poses = map_block(m, pos, tip=np.vstack([s.tip[:, k] for k in range(3)]))
         lp, lh, ln = lengths[:, :n], lengths[:, n : 2 * n], lengths[:, 2 * n :]
         lim = self.limits
         out = {
@@ -408,7 +419,7 @@ class Objective:
         return out
 
     def _poses(self, f: Fixture, s: Samples) -> NDArray[np.float64]:
-        return map_block(self.m, self.positions(f, s, s.here))[2].T
+        return map_block(self.m, self.positions(f, s, s.here), tip=s.tip[:, 1])[2].T
 
     def __call__(self, v: NDArray[np.float64], coarse: bool = False) -> float:
         return min(self.margins(Fixture.of(v), coarse).values())
@@ -583,12 +594,12 @@ def _run_collecting_worst(job: Job, carried: _Carried) -> Samples:
     moved = f.to_machine(home) - home
     lim = limits_of(m)
     keep_margin = np.empty(0)
-    keep_trip = np.empty((0, 3, 6))
+    keep_trip = np.empty((0, 3, 9))
     keep_line = np.empty(0, dtype=np.int64)
-    tail_pos, tail_line = np.empty((0, 6)), np.empty(0, np.int64)
+    tail_pos, tail_line = np.empty((0, 9)), np.empty(0, np.int64)
     tail_pose, tail_len = np.empty((0, 6)), np.empty((0, 6))
     for frame in job.frames():
-        pos = np.vstack([tail_pos, frame.pos])
+        pos = np.vstack([tail_pos, np.hstack([frame.pos, frame.tip])])  # with each sample's tip
         line = np.concatenate([tail_line, frame.line])
         pose = np.vstack([tail_pose, frame.pose])
         every = np.vstack([tail_len, frame.lengths])  # the post's own leg lengths
@@ -611,7 +622,8 @@ def _run_collecting_worst(job: Job, carried: _Carried) -> Samples:
         keep_line = np.concatenate([keep_line, line[idx + 1]])
         top = np.argsort(keep_margin, kind="stable")[:WORST]
         keep_margin, keep_trip, keep_line = keep_margin[top], keep_trip[top], keep_line[top]
-    placed = f.to_machine(keep_trip)  # what the program saw: the start moved by the fixture
+    placed = f.to_machine(keep_trip[:, :, :6])  # what the program saw: the start moved
     share = carried.share(keep_line, placed[:, 1])  # (the share along a naming move: near)
     unplaced = placed - share[:, None, :] * moved
-    return Samples(unplaced[:, 0], unplaced[:, 1], unplaced[:, 2], share, job.dt)
+    tips = keep_trip[:, :, 6:]
+    return Samples(unplaced[:, 0], unplaced[:, 1], unplaced[:, 2], share, tips, job.dt)

@@ -49,6 +49,13 @@ def _store_args(p: argparse.ArgumentParser) -> None:
         ("--max-duration", float, d.max_duration_s, "S", "cap on a job's planned duration, s"),
         ("--max-samples", int, d.max_samples, "N", "cap on a job's samples"),
         (
+            "--max-blocks",
+            int,
+            d.max_blocks,
+            "N",
+            "cap on the blocks a job's loops and subroutine calls run",
+        ),
+        (
             "--min-free",
             int,
             d.min_free_bytes,
@@ -59,6 +66,11 @@ def _store_args(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: %(default)s)"
         )
+    p.add_argument(
+        "--subroutine-path",
+        metavar="DIR[:DIR]",
+        help="server folders o<name> call looks in for name.ngc (LinuxCNC's SUBROUTINE_PATH)",
+    )
 
 
 def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
@@ -78,6 +90,12 @@ def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
             "--max-duration, --max-samples must be positive, --min-free not negative",
             "--max-duration",
         )
+    if args.max_blocks < 1:
+        raise InputError("--max-blocks must be at least 1", "--max-blocks")
+    folders = tuple(Path(d) for d in (args.subroutine_path or "").split(os.pathsep) if d)
+    for d in folders:
+        if not d.is_dir():
+            raise InputError(f"no such folder: {d}", "--subroutine-path")
     return Settings(
         data_dir=Path(args.data),
         db_url=args.db,
@@ -86,6 +104,8 @@ def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
         max_duration_s=args.max_duration,
         max_samples=args.max_samples,
         min_free_bytes=args.min_free,
+        max_blocks=args.max_blocks,
+        subroutine_path=tuple(d.resolve() for d in folders),
         **kw,
     )
 

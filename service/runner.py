@@ -25,6 +25,7 @@ from pathlib import Path
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
+from postproc.gcode import tool_table_of
 from postproc.motion.estimate import DurationBound, duration_bound
 from postproc.motion.fixture import Fixture
 from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
@@ -50,6 +51,22 @@ def resolve_machine(store: Store, name: str) -> machine_mod.Machine:
     if row is None:
         raise InputError(f"unknown machine {name!r}", "machine", field="machine")
     return machine_mod.from_toml(row.toml, f"machine:{name}")
+
+
+def options_of(settings: Settings, opts: dict) -> Options:
+    """The pipeline's options of a job's stored options, within the server's caps: its
+    tool table, the server's subroutine folders only (never the upload folder)."""
+    table = opts.get("tool_table")
+    return Options(
+        rate_hz=opts.get("rate"),
+        fit_feed=bool(opts.get("fit_feed")),
+        strict=bool(opts.get("strict")),
+        fixture=Fixture.of(opts["fixture"]) if opts.get("fixture") else Fixture(),
+        tools=None if table is None else tool_table_of(table, "tool_table"),
+        subroutine_path=tuple(map(str, settings.subroutine_path)),
+        max_blocks=min(opts.get("max_blocks") or settings.max_blocks, settings.max_blocks),
+        own_folder=False,
+    )
 
 
 def result_dir(settings: Settings, job_id: str, attempt: int) -> Path:
@@ -140,12 +157,7 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
     sinks = []
     try:
         m = resolve_machine(store, row.machine)
-        options = Options(
-            rate_hz=opts.get("rate"),
-            fit_feed=bool(opts.get("fit_feed")),
-            strict=bool(opts.get("strict")),
-            fixture=Fixture.of(opts["fixture"]) if opts.get("fixture") else Fixture(),
-        )
+        options = options_of(settings, opts)
         program = settings.programs / f"{job_id}.ngc"
         probe = Job(program, m, options, source=row.program_name)
         bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)

@@ -9,6 +9,7 @@ from typing import Any, Literal, get_args
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from postproc.errors import InputError
+from postproc.gcode import tool_table_of
 from postproc.motion.fixture import Fixture
 from postproc.motion.trajectory import RATE_HZ
 
@@ -56,6 +57,10 @@ class ProgramInfo(BaseModel):
     lines: int
 
 
+TOOL_TABLE_BYTES = 1 << 20
+"""The longest tool table a job may carry (a thousand tools take some 50 kB)."""
+
+
 class JobOptions(BaseModel):
     """A job's options, as form fields or query parameters (text) or stored (JSON)."""
 
@@ -77,6 +82,28 @@ class JobOptions(BaseModel):
     place: bool = Field(
         False, description="search the placement first (hexapod place) and post there"
     )
+    tool_table: str | None = Field(
+        None,
+        max_length=TOOL_TABLE_BYTES,
+        description="a LinuxCNC tool table, as the text of a .tbl file (lengths in mm); "
+        "default: none, every tool of length 0 (with a warning when one is used)",
+    )
+    max_blocks: int | None = Field(
+        None,
+        ge=1,
+        description="blocks the program's loops and subroutine calls may run (default and "
+        "most: the server's cap)",
+    )
+
+    @field_validator("tool_table")
+    @classmethod
+    def _table(cls, v: str | None) -> str | None:
+        if v is not None:
+            try:
+                tool_table_of(v, "tool_table")
+            except InputError as exc:
+                raise ValueError(f"line {exc.line}, column {exc.column}: {exc.message}") from None
+        return v
 
     @field_validator("fixture", mode="before")
     @classmethod

@@ -40,6 +40,11 @@ class Settings:
     """New jobs are refused, and a running one stops, with less than this free on disk."""
     loopback_only: bool = False
     """Answer only loopback Host names (a keyless server on a loopback address)."""
+    max_blocks: int = 10_000_000
+    """Cap on the blocks a job's loops and subroutine calls may run (and its default)."""
+    subroutine_path: tuple[Path, ...] = ()
+    """Server-side folders ``o<name> call`` looks in (after nothing else: a job's own
+    upload folder is never searched, and clients cannot name folders)."""
 
     @property
     def database_url(self) -> str:

@@ -111,17 +111,19 @@ def test_message_and_block_delete():
         ("M3 M4\n", 1, 4, "Two m codes used from same modal group"),
         ("G0 X1 (open\n", 1, 7, "Unclosed comment found"),
         ("(a (b) c)\n", 1, 4, "Nested comment found"),
-        ("G1 X#1 F1\n", 1, 5, "parameters (#) are not supported"),
-        ("G1 X[1+2] F1\n", 1, 5, "expressions ([ ]) are not supported"),
-        ("O100 sub\n", 1, 1, "O-words (subroutines, loops) are not supported"),
-        ("G1 X1.2.3 F1\n", 1, 8, "Bad number format"),
-        ("G1 X F1\n", 1, 4, "No digits found where real number should be"),
+        ("G1 X1.2.3 F1\n", 1, 5, "bad number format (trailing characters) parsing '1.2.3'"),
+        ("G1 X F1\n", 1, 6, "Unknown word starting with f"),
         ("G1 U1 F1\n", 1, 4, "axis U is not supported"),
-        ("G1 E5\n", 1, 4, "E word is not used by this interpreter"),
-        ("G0 X1 @\n", 1, 7, "Bad character '@' used"),
+        ("G1 E5\n", 1, 4, "E word with no G70, G76, M66, M67 or M68 to use it"),
+        ("G0 X1 @\n", 1, 8, "No characters found in reading real value"),
         ("G0 X1 \u00b0\n", 1, 7, "Bad character"),
+        ("G1 X[1/0] F1\n", 1, 7, "Attempt to divide by zero"),
+        ("#2=SQRT[-1]\n", 1, 4, "Negative argument to sqrt"),
+        ("G1 X[ACOS[2]] F1\n", 1, 6, "Argument to acos out of range"),
+        ("#1=#<undefined>\n", 1, 4, "Named parameter #<undefined> not defined"),
+        ("#5400=1\n", 1, 2, "Parameter is readonly"),
+        ("G1 X[1+ F1\n", 1, 9, "Unknown word starting with f"),
         ("G12\n", 1, 1, "Unknown g code used: G12"),
-        ("G41 D1\n", 1, 1, "G41: cutter radius compensation (G41/G42) is not supported"),
         ("G95\n", 1, 1, "G95: G95 (feed per revolution) is not supported"),
         ("G1 N20 X2 F1\n", 1, 4, "Bad character 'n' used"),
         ("G0 X" + "1" * 300 + "\n", 1, 256, "Command too long"),
@@ -218,13 +220,13 @@ def test_events_pass_through_in_linuxcnc_order():
         ("event", "message", "hi"),
         ("event", "spindle_speed", 100.0),
         ("event", "tool_select", 3),
-        ("event", "tool_change", None),
+        ("event", "tool_change", 3),
         ("event", "spindle", "cw"),
         ("event", "coolant", "flood"),
         ("dwell", None, None),
         ("rapid", None, None),
-        ("event", "tool_length_offset", 3),
-        ("event", "tool_length_offset", None),
+        ("event", "tool_offset", {"tool": 3, "offset": [0.0, 0.0, 0.0]}),
+        ("event", "tool_offset", {"tool": None, "offset": [0.0, 0.0, 0.0]}),
         ("event", "coolant", "mist"),
         ("event", "coolant", "flood"),
         ("event", "spindle", "off"),
@@ -245,7 +247,7 @@ def test_unknown_m_code_warns_by_default_and_fails_strict():
         "p.ngc:1:1: warning: unknown M-code M428 passed through as an event"
     ]
     err = error_of("M428\n", strict=True, source="p.ngc")
-    assert str(err) == "p.ngc:1:1: error: Unknown m code used: M428"
+    assert str(err) == "p.ngc:1:1: error: M-code greater than 199: M428"
 
 
 def test_missing_program_end_is_a_warning():
@@ -456,7 +458,7 @@ def test_cli_parse_ndjson_and_exit_codes(tmp_path):
         ["hexapod", "parse", str(prog), "--strict"], capture_output=True, text=True
     )
     assert strict.returncode == 2
-    assert strict.stderr.strip().endswith(f"{prog}:3:1: error: Unknown m code used: M428")
+    assert strict.stderr.strip().endswith(f"{prog}:3:1: error: M-code greater than 199: M428")
     assert "Traceback" not in strict.stderr
 
 

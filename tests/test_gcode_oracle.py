@@ -1,13 +1,11 @@
 """Cross-check the interpreter against LinuxCNC's own ``rs274`` on programs covering
 every supported feature. Runs where rs274 is installed; skips with the reason elsewhere."""
 
-import math
-
 import pytest
 
-from postproc.canon import Arc, Dwell, Event, Feed, Rapid
 from postproc.gcode import parse_text
 
+from . import gcode_compare as compare
 from . import rs274_oracle as oracle
 
 pytestmark = pytest.mark.skipif(oracle.RS274 is None, reason=oracle.SKIP_REASON)
@@ -172,37 +170,7 @@ PARAMS = {"home": {5161: 1.0, 5162: 2.0, 5163: 3.0, 5181: -1.0, 5182: -2.0, 5183
 
 
 def _ours(program: str, params: dict) -> list[tuple]:
-    out = []
-    start = (0.0,) * 6
-    prev = start
-    for mv in parse_text(program, parameters=params):
-        if isinstance(mv, Arc):
-            plane = mv.plane
-            idx = {"XY": (0, 1), "ZX": (2, 0), "YZ": (1, 2)}[plane]
-            rot = mv.turns if mv.direction == "ccw" else -mv.turns
-            out.append(("arc", mv.end, (plane, mv.center[idx[0]], mv.center[idx[1]], rot)))
-        elif isinstance(mv, Feed):
-            if mv.time is not None:
-                length = math.dist(prev[:3], mv.end[:3])
-                out.append(("feed", mv.end, length / mv.time * 60.0))
-            else:
-                out.append(("feed", mv.end, mv.feed))
-        elif isinstance(mv, Rapid):
-            out.append(("rapid", mv.end, None))
-        elif isinstance(mv, Dwell):
-            out.append(("dwell", None, mv.seconds))
-        elif isinstance(mv, Event) and mv.name == "message":
-            out.append(("message", None, mv.value))
-        prev = mv.end
-    return out
-
-
-def _same(a, b, tol):
-    if isinstance(a, tuple) and isinstance(b, tuple):
-        return len(a) == len(b) and all(_same(x, y, tol) for x, y in zip(a, b, strict=True))
-    if isinstance(a, float | int) and isinstance(b, float | int):
-        return abs(a - b) <= tol * max(1.0, abs(a)) if abs(a) > 1e3 else abs(a - b) <= tol
-    return a == b
+    return compare.ours(parse_text(program, parameters=params, tools=oracle.sample_tool_table()))
 
 
 @pytest.mark.parametrize("name", sorted(PROGRAMS))
@@ -213,9 +181,7 @@ def test_matches_linuxcnc(name):
     assert error is None, f"rs274 rejected the test program: {error}"
     ours = _ours(program, params)
     tol = 2e-3 if "G20" in program else 1e-4
-    assert len(ours) == len(theirs), (ours, theirs)
-    for k, (o, t) in enumerate(zip(ours, theirs, strict=True)):
-        assert _same(o, t, tol), f"move {k}: ours {o} != rs274 {t}"
+    assert compare.first_difference(ours, theirs, tol) is None
 
 
 ERRORS = {

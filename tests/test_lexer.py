@@ -49,7 +49,7 @@ def same(a: list[float], b: list[float]) -> bool:
 
 
 def check(lines: list[str]) -> None:
-    plain, g, vals = lex(lines)
+    plain, g, vals = lex([t.encode("utf-8") for t in lines])
     for k, text in enumerate(lines):
         want = reference(text)
         assert (plain[k], g[k] if plain[k] else -1) == want[:2], text
@@ -94,7 +94,7 @@ def test_hand_picked_lines():
         "G1 X" + "1" * 300 + "\n",
     ]
     check(lines)
-    plain, g, vals = lex(lines[:1])
+    plain, g, vals = lex([lines[0].encode("utf-8")])
     assert plain == [1] and g == [1] and vals[0][:3] == [12.3456, -3.21, 0.5]
 
 

@@ -179,7 +179,7 @@ def test_checks_carry_their_state_across_blocks(paper):
     for cuts in ([0, n], sorted({0, 1, 2, 5, *inside, n - 3, n})):
         checks = _InlineChecks(strict, 0.004)
         lengths = [
-            checks.take(f["t"][a:b], f["line"][a:b], f["pos"][a:b])[0]
+            checks.take(f["t"][a:b], f["line"][a:b], f["pos"][a:b], f["tip"][a:b])[0]
             for a, b in itertools.pairwise(cuts)
         ]
         np.testing.assert_array_equal(np.concatenate(lengths, axis=1).T, f["lengths"])

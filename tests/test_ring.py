@@ -31,7 +31,8 @@ PROGRAM = (
 
 def _pieces(machine) -> list[Pieces]:
     start = tuple(posemap.home_position(machine))
-    blocks = path_blocks(Program(PROGRAM, True, "p").placed_moves(start), Limits.of(machine), start)
+    moves = Program(PROGRAM, True, "p").placed_moves(start)
+    blocks = path_blocks(moves, Limits.of(machine), start, machine)
     return [pc for pc, _ in blocks if pc is not None]
 
 
@@ -178,7 +179,7 @@ def test_a_block_of_pieces_never_outgrows_a_ring_slot(paper):
                 lines.append(f"G1 X{x:.3f} Y{y:.3f}")
         text = "\n".join([*lines, "M2"]) + "\n"
         moves = Program(text, True, "zigzag").placed_moves(start)
-        for pc, _ in path_blocks(moves, Limits.of(paper), start):
+        for pc, _ in path_blocks(moves, Limits.of(paper), start, paper):
             if pc is not None:
                 fullest = max(fullest, len(pc))
     assert BLOCK_PIECES * 0.99 < fullest <= BLOCK_PIECES, fullest

@@ -289,7 +289,7 @@ def test_bad_submissions_get_problems_and_harm_nothing(client, tmp_path):
                 data={"machine": "paper", "strict": "true"},
             ),
             400,
-            "Unknown m code used",
+            "M-code greater than 199",
         ),
         (client.get("/api/v1/jobs/0123"), 404, "no job 0123"),
         (client.get("/api/v1/jobs?status=dancing"), 422, "status:"),
@@ -419,3 +419,68 @@ def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):
     final = store.get(job.id)
     assert final.status == "failed" and "stopped answering (3 attempts)" in final.error["detail"]
     assert not store.finish(job.id, "w3", 3, "succeeded")  # a late worker cannot revive it
+
+
+# -- the G-code language on the service -----------------------------------------------
+
+TOOLS = "T1 P1 Z10\nT2 P2 Z35\n"
+TWO_TOOLS = "G21 G90\nT1 M6\nG43 H1\nG0 X1 Z5\nG1 Z0 F600\nT2 M6\nG43 H2\nG0 Z5\nG1 Z0\nM2\n"
+
+
+def test_a_job_takes_a_tool_table_and_reports_its_tools(server):
+    r = httpx.post(
+        f"{server.url}/api/v1/jobs",
+        files={"program": ("tools.ngc", TWO_TOOLS.encode())},
+        data={"machine": "paper", "tool_table": TOOLS},
+        timeout=30,
+    )
+    assert r.status_code == 202, r.text
+    job = wait_done(server.url, r.json()["id"])
+    assert job["status"] == "succeeded", job
+    tools = httpx.get(f"{server.url}/api/v1/jobs/{job['id']}/report").json()["tools"]
+    assert [(u["line"], u["tool"], u["offset_mm"][2]) for u in tools["uses"]] == [
+        (3, 1, 10.0),
+        (7, 2, 35.0),
+    ]
+
+
+def test_gcode_options_and_their_caps_on_the_service(client, tmp_path):
+    def form(program: bytes, **fields):
+        return client.post(
+            "/api/v1/jobs",
+            files={"program": ("p.ngc", program)},
+            data={"machine": "paper", **fields},
+        )
+
+    bad = form(b"G0 X1\nM2\n", tool_table="T1 Zten\n")
+    assert bad.status_code == 422 and bad.json()["field"] == "tool_table"
+    assert "line 1, column 5" in bad.json()["detail"]
+    over = form(b"G0 X1\nM2\n", max_blocks=str(10**9))
+    assert over.status_code == 422 and over.json()["field"] == "max_blocks"
+    bomb = _text(client, b"o1 while [1]\no1 endwhile\nM2\n", "machine=paper&max_blocks=1000")
+    assert bomb.status_code == 400 and bomb.json()["line"] == 1
+    assert "block budget used up: 1,000 blocks" in bomb.json()["detail"]
+    missing = form(b"G43 H2\nM2\n", tool_table=TOOLS.splitlines()[0])
+    assert missing.status_code == 400 and missing.json()["line"] == 1
+    # the folder of uploads is nobody's subroutine library
+    (tmp_path / "programs" / "lib1.ngc").write_text("o<lib1> sub\nG0 X1\no<lib1> endsub\n")
+    call = _text(client, b"o<lib1> call\nM2\n")
+    assert call.status_code == 400 and "o<lib1>" in call.json()["detail"]
+    # nor may a registered machine file name files on the server
+    toml = machine_mod.load("paper").to_toml().replace('name = "paper"', 'name = "tooled"')
+    for key, text in (
+        ("tool.table", toml.replace("[tool]\n", '[tool]\ntable = "/etc/passwd"\n')),
+        ("gcode.subroutine_path", toml + '\n[gcode]\nsubroutine_path = ["/etc"]\n'),
+    ):
+        r = client.post("/api/v1/machines", content=text, headers={"Content-Type": "text/plain"})
+        assert r.status_code == 422 and r.json()["field"] == key, r.text
+
+
+def test_the_servers_subroutine_folders_serve_every_job(tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    (lib / "peck.ngc").write_text("o<peck> sub\nG1 Z-#1 F100\nG0 Z1\no<peck> endsub\n")
+    settings = Settings(data_dir=tmp_path / "data", subroutine_path=(lib,))
+    with TestClient(create_app(settings, start_workers=False)) as c:
+        assert _text(c, b"G21\no<peck> call [2]\nM2\n").status_code == 202
+        assert _text(c, b"G21\no<nope> call [2]\nM2\n").status_code == 400

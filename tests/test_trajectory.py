@@ -184,7 +184,7 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
     lim = Limits.of(m)
     text = "G64 P0.02\nG1 X5 Y2 Z48 F1500\nG2 X10 Y-3 I5 J0\nG1 X-20 Z52\nG0 X20 Y20\n"
     text += "G1 A5 F600\nM2\n"
-    (pc, _), *_ = [b for b in path_blocks(parse_text(text, position=start), lim, start) if b[0]]
+    (pc, _), *_ = [b for b in path_blocks(parse_text(text, position=start), lim, start, m) if b[0]]
     follow = _legs_follow(m, lim, pc)
     assert follow.any() and not follow.all()  # the A move's pieces get the legs evaluated
     rotary = np.any(pc.d[:, 3:], axis=1) | np.any(pc.coef[:, 1:, 3:], axis=(1, 2))
@@ -214,7 +214,7 @@ def test_line_blend_gain_is_the_measured_deviation_per_trim(m):
     from postproc.motion.trajectory import Limits
 
     lim = Limits.of(m)
-    builder = PathBuilder(lim, {})
+    builder = PathBuilder(lim, {}, {tuple(m.tool_tip): 0})
     w = builder.weight
     rng = np.random.default_rng(11)
     for _ in range(300):
@@ -227,6 +227,7 @@ def test_line_blend_gain_is_the_measured_deviation_per_trim(m):
             rows.speed.append(10.0)
             rows.path.append(0)
             rows.hold.append(0.0)
+            rows.tip.append(0)
         mv = builder._moves(rows)
         t1, t2 = (b - a) * w, (c - b) * w
         cos = t1 @ t2 / np.linalg.norm(t1) / np.linalg.norm(t2)

@@ -459,9 +459,19 @@ def test_progress_is_live_and_the_list_cancels(page, server, tmp_path):
     live = _wait(page, running, 120)
     assert "of about" in live[-1][2]  # elapsed and expected time
     job_id = page.execute_script("return location.hash.slice(5)")
-    cancel = _wait(page, lambda d: _q(d, f"tr[data-job='{job_id}'] button:last-child"), 10)[0]
-    assert cancel.text == "Cancel"
-    cancel.click()
+    from selenium.common.exceptions import StaleElementReferenceException
+
+    def cancelled(d):  # the list redraws as the job runs: find the button and click at once
+        try:
+            found = _q(d, f"tr[data-job='{job_id}'] button:last-child")
+            if found and found[0].text == "Cancel":
+                found[0].click()
+                return True
+        except StaleElementReferenceException:
+            pass
+        return False
+
+    _wait(page, cancelled, 10)
     assert _wait(page, lambda d: _ended(d), 60) == "cancelled"
     seen = page.execute_script("clearInterval(window.__poll); return window.__seen")
     progress = [s[1] for s in seen if "running" in s[0]]

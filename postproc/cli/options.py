@@ -1,12 +1,17 @@
-"""The options several commands share: the CAN bus (parsed into a :class:`BusConfig`) and
-``--fixture X,Y,Z[,C]`` (parsed into a :class:`Fixture`)."""
+"""The options several commands share: the CAN bus (parsed into a :class:`BusConfig`),
+``--fixture X,Y,Z[,C]`` (parsed into a :class:`Fixture`) and how G-code is read (into
+the pipeline's options)."""
 
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
+from typing import Any
 
 from ..canbus.bus import BusConfig, resolve
 from ..errors import InputError
+from ..gcode.interpreter import MAX_BLOCKS
 from ..motion.fixture import Fixture
 
 
@@ -49,3 +54,76 @@ def add_fixture_argument(p: argparse.ArgumentParser) -> None:
 def fixture_of(args: argparse.Namespace) -> Fixture:
     """The parsed ``--fixture`` (the identity when not given)."""
     return Fixture.parse(args.fixture) if args.fixture else Fixture()
+
+
+def add_gcode_arguments(p: argparse.ArgumentParser, var_out: bool = True) -> None:
+    """How the program is read: ``--strict``, ``--block-delete``, ``--var``, ``--var-out``
+    (unless the command has its own), ``--tool-table``, ``--subroutine-path``,
+    ``--max-blocks``."""
+    g = p.add_argument_group("G-code (read as LinuxCNC reads it; docs/gcode.md)")
+    g.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
+    g.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
+    g.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file the program starts from")
+    if var_out:
+        g.add_argument(
+            "--var-out",
+            metavar="FILE",
+            help="write the parameters there when the program has run to its end, as "
+            "LinuxCNC persists them (those --var lists and the required ones)",
+        )
+    g.add_argument(
+        "--tool-table",
+        metavar="FILE",
+        help="LinuxCNC tool table (.tbl, lengths in mm); default: the machine file's "
+        "[tool] table, else none (every tool of length 0, with a warning)",
+    )
+    g.add_argument(
+        "--subroutine-path",
+        metavar="DIR[:DIR]",
+        help="folders o<name> call looks in for name.ngc after the program's own "
+        "(LinuxCNC's SUBROUTINE_PATH), before the machine file's",
+    )
+    g.add_argument(
+        "--ini",
+        metavar="FILE",
+        help="a LinuxCNC INI file: its [RS274NGC] SUBROUTINE_PATH (after --subroutine-path) "
+        "and, with INI_VARS on, its values as #<_ini[section]name>",
+    )
+    g.add_argument(
+        "--max-blocks",
+        type=int,
+        metavar="N",
+        default=MAX_BLOCKS,
+        help=f"blocks loops and subroutine calls may run (default {MAX_BLOCKS:,}): a "
+        "program that never ends stops there with an error at its line",
+    )
+
+
+def gcode_options_of(args: argparse.Namespace) -> dict[str, Any]:
+    """The :class:`~postproc.pipeline.Options` fields the G-code arguments set, read and
+    checked (the tool table and parameter file parsed, the folders found)."""
+    from ..gcode import read_tool_table, read_var_file
+    from ..gcode.inifile import read_ini
+
+    if args.max_blocks < 1:
+        raise InputError("--max-blocks must be at least 1", "--max-blocks")
+    folders: tuple[str, ...] = ()
+    if args.subroutine_path:
+        folders = tuple(d for d in args.subroutine_path.split(os.pathsep) if d)
+        for d in folders:
+            if not Path(d).is_dir():
+                raise InputError(f"no such folder: {d}", "--subroutine-path")
+    var_out = getattr(args, "var_out", None)
+    if var_out and not Path(var_out).resolve().parent.is_dir():
+        raise InputError("output folder does not exist", var_out)
+    return {
+        "strict": args.strict,
+        "block_delete": args.block_delete,
+        "parameters": read_var_file(args.var) if args.var else None,
+        "var_in": args.var,
+        "var_out": var_out,
+        "tools": read_tool_table(args.tool_table) if args.tool_table else None,
+        "subroutine_path": folders,
+        "max_blocks": args.max_blocks,
+        "ini": read_ini(args.ini) if args.ini else None,
+    }

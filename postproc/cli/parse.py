@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .options import add_gcode_arguments, gcode_options_of
+
 
 def register_parse(sub: argparse._SubParsersAction) -> None:
     """``hexapod parse``: G-code in, canonical moves out as NDJSON."""
@@ -17,9 +19,6 @@ def register_parse(sub: argparse._SubParsersAction) -> None:
         "FILE:LINE:COL: warning|error: MESSAGE; bad input exits 2.",
     )
     p.add_argument("program", metavar="PROGRAM")
-    p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
-    p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
-    p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file (work offsets, G28/G30)")
     p.add_argument(
         "--machine",
         "-m",
@@ -27,29 +26,33 @@ def register_parse(sub: argparse._SubParsersAction) -> None:
         help="start at this machine's home position, as hexapod post does (default: "
         "LinuxCNC's start at X0 Y0 Z0 A0 B0 C0)",
     )
+    add_gcode_arguments(p)
     p.set_defaults(func=_parse)
 
 
 def _parse(args: argparse.Namespace) -> int:
     import json
 
-    from ..gcode import parse_file, read_var_file
+    from ..gcode import read_tool_table
+    from ..motion.program import Program
 
-    params = read_var_file(args.var) if args.var else None
-    start = None
+    opts = gcode_options_of(args)
+    start = (0.0,) * 6
+    tolerance = None
+    subroutines: tuple[str, ...] = ()
     if args.machine:
         from .. import machine
         from ..machine import posemap
 
-        start = posemap.home_position(machine.load(args.machine))
-    moves = parse_file(
-        args.program,
-        strict=args.strict,
-        block_delete=args.block_delete,
-        parameters=params,
-        warn=lambda w: print(w, file=sys.stderr),
-        position=start,
-    )
+        m = machine.load(args.machine)
+        start = tuple(float(v) for v in posemap.home_position(m))
+        tolerance = m.spec.motion.blend_tolerance_mm
+        subroutines = tuple(map(str, m.subroutine_path))
+        if opts["tools"] is None and m.tool_table is not None:
+            opts["tools"] = read_tool_table(m.tool_table)
+    opts["subroutine_path"] += subroutines
+    program = Program(args.program, False, args.program, curve_tolerance=tolerance, **opts)
+    moves = program.moves(start, lambda w: print(w, file=sys.stderr))
     write = sys.stdout.write
     dumps = json.JSONEncoder(separators=(",", ":")).encode
     for move in moves:

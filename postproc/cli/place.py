@@ -12,6 +12,7 @@ from ..errors import InputError
 from ..motion.trajectory import RATE_HZ
 from ..pipeline import Job, Options
 from ..placement import Bounds, Placement, place
+from .options import add_gcode_arguments, gcode_options_of
 from .post import DEMO, workers_for
 
 
@@ -38,9 +39,7 @@ def register_place(sub: argparse._SubParsersAction) -> None:
             "else docs/placement.md)",
         )
     p.add_argument("--rate", type=float, metavar="HZ", help="sample rate (default: the machine's)")
-    p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
-    p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
-    p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file the program runs with")
+    add_gcode_arguments(p, var_out=False)
     p.add_argument(
         "--jobs", type=int, metavar="N", help="processes for the verifying post (as hexapod post)"
     )
@@ -68,8 +67,6 @@ def _range(text: str | None, name: str) -> tuple[float, float] | None:
 
 def run_place(args: argparse.Namespace) -> int:
     """Search, verify, print; exit 0 if the placement fits, 1 if none found does."""
-    from ..gcode import read_var_file
-
     if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
         raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")
     program = Path(args.program) if args.program else DEMO
@@ -80,11 +77,7 @@ def run_place(args: argparse.Namespace) -> int:
         **{k: _range(getattr(args, f"{k}_range"), f"--{k}-range") for k in "xyzc"},
     )
     opts = Options(
-        rate_hz=args.rate,
-        strict=args.strict,
-        block_delete=args.block_delete,
-        parameters=read_var_file(args.var) if args.var else None,
-        workers=workers_for(args.jobs, program),
+        rate_hz=args.rate, workers=workers_for(args.jobs, program), **gcode_options_of(args)
     )
     t0 = time.perf_counter()
     result = place(Job(program, m, opts), bounds)

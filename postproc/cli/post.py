@@ -13,7 +13,7 @@ from ..errors import InputError
 from ..motion.trajectory import RATE_HZ
 from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
 from ..pipeline import Job, Options
-from .options import add_fixture_argument, fixture_of
+from .options import add_fixture_argument, add_gcode_arguments, fixture_of, gcode_options_of
 
 DEMO = Path(__file__).parents[1] / "demo" / "pocket.ngc"
 
@@ -49,9 +49,7 @@ def register_post(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="no longer needed (the planner keeps the legs within their limits); kept as a no-op",
     )
-    p.add_argument("--strict", action="store_true", help="unknown M-codes are errors")
-    p.add_argument("--block-delete", action="store_true", help="skip lines starting with '/'")
-    p.add_argument("--var", metavar="FILE", help="LinuxCNC parameter file (work offsets, G28/G30)")
+    add_gcode_arguments(p)
     add_fixture_argument(p)
     p.add_argument(
         "--jobs",
@@ -66,7 +64,6 @@ def register_post(sub: argparse._SubParsersAction) -> None:
 
 def run_post(args: argparse.Namespace) -> int:
     """Run the job, write what was asked, print a summary; the exit status says if it fits."""
-    from ..gcode import read_var_file
     from ..output.plot import Envelope, plot_extensions
 
     if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
@@ -76,11 +73,9 @@ def run_post(args: argparse.Namespace) -> int:
     opts = Options(
         rate_hz=args.rate,
         fit_feed=args.fit_feed,
-        strict=args.strict,
-        block_delete=args.block_delete,
-        parameters=read_var_file(args.var) if args.var else None,
         workers=workers_for(args.jobs, program),
         fixture=fixture_of(args),
+        **gcode_options_of(args),
     )
     for out in (args.report, args.plot):
         if out and not Path(out).resolve().parent.is_dir():

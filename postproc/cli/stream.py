@@ -11,17 +11,25 @@ from typing import TYPE_CHECKING
 from .. import machine as machine_mod
 from ..errors import InputError
 from ..pipeline import Options, checked_job
-from .options import add_bus_arguments, add_fixture_argument, bus_config_of, fixture_of
+from .options import (
+    add_bus_arguments,
+    add_fixture_argument,
+    add_gcode_arguments,
+    bus_config_of,
+    fixture_of,
+    gcode_options_of,
+)
 
 if TYPE_CHECKING:
     from ..canbus.master import MasterConfig
 
 
 def add_master_arguments(p: argparse.ArgumentParser) -> None:
-    """Options of the CANopen master (shared with ``hexapod hil``)."""
+    """Options of the job and the CANopen master (shared with ``hexapod hil``)."""
     p.add_argument("--machine", "-m", default="paper", help="preset or machine file")
     p.add_argument("--rate", type=float, metavar="HZ", help="cycle rate (default: the machine's)")
     add_fixture_argument(p)
+    add_gcode_arguments(p)
     p.add_argument(
         "--nodes",
         default="1,2,3,4,5,6",
@@ -109,11 +117,12 @@ def master_config_of(args: argparse.Namespace, lockstep: bool = False) -> Master
 
 
 def job_of(args: argparse.Namespace) -> tuple[machine_mod.Machine, Options]:
-    """The machine and job options of ``--machine``, ``--rate`` and ``--fixture``."""
+    """The machine and job options of ``--machine``, ``--rate``, ``--fixture`` and the
+    G-code arguments."""
     m = machine_mod.load(args.machine)
     if args.rate is not None and not (0 < args.rate <= 10_000):
         raise InputError("--rate must be 0..10000 Hz", "--rate")
-    return m, Options(rate_hz=args.rate, fixture=fixture_of(args))
+    return m, Options(rate_hz=args.rate, fixture=fixture_of(args), **gcode_options_of(args))
 
 
 def _stream(args: argparse.Namespace) -> int:

@@ -1,4 +1,4 @@
-"""G- and M-code tables: modal groups, what is supported, and LinuxCNC's defaults.
+"""G- and M-code tables: LinuxCNC's modal groups, what this machine refuses, the defaults.
 
 G numbers are held as ten times their value (G1 → 10, G90.1 → 901, G59.3 → 593)
 so that decimal codes compare exactly.
@@ -13,53 +13,60 @@ def g_name(code: int) -> str:
     return f"G{whole}" + (f".{tenth}" if tenth else "")
 
 
-# Supported G codes and their modal group (LinuxCNC's numbering; 0 = non-modal).
+# Every G code LinuxCNC 2.9 knows, with its modal group (0 = non-modal).
 G_GROUP: dict[int, int] = {
-    **dict.fromkeys((0, 10, 20, 30, 730, 800, 810, 820, 830, 850, 890), 1),
-    **dict.fromkeys((170, 180, 190), 2),
+    **dict.fromkeys((0, 10, 20, 30, 50, 51, 52, 330, 331, 382, 383, 384, 385), 1),
+    **dict.fromkeys((700, 710, 711, 712, 720, 721, 722, 730, 740, 760), 1),
+    **dict.fromkeys((800, 810, 820, 830, 840, 850, 860, 870, 880, 890), 1),
+    **dict.fromkeys((170, 171, 180, 181, 190, 191), 2),
     **dict.fromkeys((900, 910), 3),
     **dict.fromkeys((901, 911), 4),
-    **dict.fromkeys((930, 940), 5),
+    **dict.fromkeys((930, 940, 950), 5),
     **dict.fromkeys((200, 210), 6),
-    400: 7,
-    **dict.fromkeys((430, 490), 8),
+    **dict.fromkeys((400, 410, 411, 420, 421), 7),
+    **dict.fromkeys((430, 431, 432, 490), 8),
     **dict.fromkeys((980, 990), 10),
     **dict.fromkeys((540, 550, 560, 570, 580, 590, 591, 592, 593), 12),
     **dict.fromkeys((610, 611, 640), 13),
-    970: 14,
-    **dict.fromkeys((40, 100, 280, 281, 300, 301, 520, 530, 920, 921, 922, 923), 0),
+    **dict.fromkeys((960, 970), 14),
+    **dict.fromkeys((70, 80), 15),
+    **dict.fromkeys((921, 922, 923), 16),
+    **dict.fromkeys((40, 53, 100, 280, 281, 300, 301, 520, 530, 920), 0),
 }
 
 # Codes LinuxCNC knows that this machine cannot run, with the reason.
-G_UNSUPPORTED: dict[int, str] = {
-    **dict.fromkeys((410, 420, 411, 421), "cutter radius compensation (G41/G42) is not supported"),
+G_REFUSED: dict[int, str] = {
+    **dict.fromkeys(
+        (330, 331, 760), "lathe threading (G33, G33.1, G76) needs a spindle and a lathe"
+    ),
+    **dict.fromkeys(
+        (700, 710, 711, 712, 720, 721, 722), "lathe cycles (G70-G72) need a spindle and a lathe"
+    ),
     950: "G95 (feed per revolution) is not supported: the machine has no spindle feedback",
-    960: "G96 (constant surface speed) is not supported: the machine has no spindle feedback",
-    **dict.fromkeys((330, 331, 760), "threading (G33, G76) needs spindle synchronisation"),
-    **dict.fromkeys((382, 383, 384, 385), "probing (G38.x) is not supported: no probe input"),
-    **dict.fromkeys((840, 860, 870, 880), "this canned cycle needs spindle control"),
-    **dict.fromkeys((50, 51, 52, 53), "splines and NURBS (G5.x) are not supported"),
+    870: "back boring (G87) needs an oriented spindle stop the bed cannot command",
+    880: "G88 ends in a manual retract, which the bed cannot make",
     **dict.fromkeys((171, 181, 191), "U/V/W planes are not supported (axes: X Y Z A B C)"),
-    **dict.fromkeys((431, 432), "dynamic tool length offsets (G43.1/G43.2) are not supported"),
-    **dict.fromkeys((70, 80), "lathe diameter/radius modes (G7/G8) are not supported"),
-    **dict.fromkeys((150, 160), "polar coordinates (G15/G16) are not supported"),
-    **dict.fromkeys((700, 710, 711, 720, 721), "lathe cycles (G70-G72) are not supported"),
 }
 
 MOTION_ARC = (20, 30)
-CYCLES = (730, 810, 820, 830, 850, 890)
+CYCLES = (730, 740, 810, 820, 830, 840, 850, 860, 890)
+"""The canned cycles this interpreter expands."""
+PROBES = (382, 383, 384, 385)
+SPLINES = (50, 51, 52)
 AXIS_GROUP0 = (100, 280, 300, 520, 920)
 """Non-modal codes that take the block's axis words for themselves."""
 
-# Supported M codes and their modal group.
+# Every M code LinuxCNC 2.9 knows and its modal group (M98 is read as a call).
 M_GROUP: dict[int, int] = {
-    **dict.fromkeys((0, 1, 2, 30, 60), 4),
+    **dict.fromkeys((0, 1, 2, 30, 60, 99), 4),
     **dict.fromkeys((6, 61), 6),
-    **dict.fromkeys((3, 4, 5), 7),
+    **dict.fromkeys((3, 4, 5, 19, 70, 71, 72, 73), 7),
     **dict.fromkeys((7, 8, 9), 8),
     **dict.fromkeys((48, 49, 50, 51, 52, 53), 9),
     **dict.fromkeys((62, 63, 64, 65, 66, 67, 68), 5),
 }
+USER_M = range(100, 200)
+"""M100-M199: LinuxCNC runs a program of the machine's for each; here they pass through."""
 
 UNITS_PER_INCH = 25.4
 ARC_TOLERANCE = {False: 0.0283, True: 0.002828}

@@ -128,14 +128,13 @@ def _lex(buf, ends, max_line, slot_of, pow10, plain, g_out, vals):  # pragma: no
         start = end
 
 
-def lex(lines: list[str]) -> tuple[list[int], list[int], list[list[float]]]:
-    """For each line: 1 if plain (else 0), its G word's digit (−1: none) and its values
-    (X Y Z A B C I J F, NaN where absent), as lists for the interpreter's loop."""
+def lex(lines: list[bytes]) -> tuple[list[int], list[int], list[list[float]]]:
+    """For each line (bytes, as the source read them): 1 if plain (else 0), its G word's
+    digit (−1: none) and its values (X Y Z A B C I J F, NaN where absent), as lists for
+    the interpreter's loop. A byte outside ASCII makes a line not plain."""
     n = len(lines)
     ends = np.cumsum(np.fromiter(map(len, lines), np.int64, n))
-    # latin-1 keeps one byte a character, so the ends hold; any other character
-    # becomes '?', which no plain line contains
-    buf = np.frombuffer("".join(lines).encode("latin-1", "replace"), np.uint8)
+    buf = np.frombuffer(b"".join(lines), np.uint8)
     plain = np.empty(n, np.int8)
     g = np.empty(n, np.int8)
     vals = np.empty((n, len(WORDS)))

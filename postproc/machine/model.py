@@ -95,9 +95,34 @@ class Home(_Strict):
 
 
 class Tool(_Strict):
-    """The fixed tool tip, in the base frame (mm)."""
+    """The fixed tool, in the base frame (mm).
+
+    ``tip_mm`` is the controlled point with no tool length offset (G49): the gauge
+    point on the tool's axis. ``axis`` is the unit direction the tool points, from
+    its holder to its tip (default straight down: a spindle above the bed); a tool
+    of length L puts its tip L further along it (docs/gcode.md). ``table`` is a
+    LinuxCNC tool table (``.tbl``), relative to the machine file's folder.
+    """
 
     tip_mm: Point
+    axis: Point = [0.0, 0.0, -1.0]
+    table: str | None = None
+
+    @field_validator("axis")
+    @classmethod
+    def _unit_axis(cls, v: list[float]) -> list[float]:
+        n = float(np.linalg.norm(v))
+        if n < 1e-9:
+            raise ValueError("the tool axis needs a direction: [0, 0, 0] has none")
+        return [float(x) / n for x in v]
+
+
+class GCode(_Strict):
+    """How this machine's controller reads programs: ``subroutine_path`` lists the
+    folders ``o<name> call`` looks in after the program's own (LinuxCNC's
+    SUBROUTINE_PATH), relative to the machine file's folder."""
+
+    subroutine_path: list[Annotated[str, Field(min_length=1)]] = []
 
 
 class Control(_Strict):
@@ -169,6 +194,7 @@ class MachineSpec(_Strict):
     control: Control = Control()
     motion: Motion = Motion()
     placement: Placement = Placement()
+    gcode: GCode = GCode()
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,6 +205,9 @@ class Machine:
     top-plate frame; leg i joins ``base_joints[i]`` to ``plate_joints[i]``.
     ``base_axes`` / ``plate_axes`` (6, 3) are the unit cone axes of the joints,
     each in its own frame. ``home_rotation`` (3, 3) is R of the home pose.
+    ``tool_frame`` (3, 3) turns a tool offset (LinuxCNC's X, Y, Z, the tool along
+    −Z) into the base frame: its third column is −``tool.axis``. ``folder`` is where
+    the machine file's relative paths start (None for presets and text).
     """
 
     spec: MachineSpec
@@ -189,6 +218,8 @@ class Machine:
     home: NDArray[np.float64]
     tool_tip: NDArray[np.float64]
     home_rotation: NDArray[np.float64]
+    tool_frame: NDArray[np.float64]
+    folder: Path | None = None
 
     @property
     def name(self) -> str:
@@ -214,6 +245,27 @@ class Machine:
     def cycle_s(self) -> float:
         return self.spec.control.cycle_ms / 1000.0
 
+    def tip_at(self, offset: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The tool tip (3,) in the base frame under a tool offset (3,), mm: the gauge
+        point moved by the offset, turned into the base frame (a length L along the
+        tool's axis)."""
+        return self.tool_tip - self.tool_frame @ np.asarray(offset, dtype=np.float64)
+
+    @property
+    def tool_table(self) -> Path | None:
+        """The machine file's tool table, if it names one."""
+        t = self.spec.tool.table
+        return None if t is None else self._resolve_path(t)
+
+    @property
+    def subroutine_path(self) -> tuple[Path, ...]:
+        """The machine file's subroutine folders."""
+        return tuple(self._resolve_path(d) for d in self.spec.gcode.subroutine_path)
+
+    def _resolve_path(self, name: str) -> Path:
+        p = Path(name).expanduser()
+        return p if p.is_absolute() or self.folder is None else self.folder / p
+
     @property
     def characteristic_length(self) -> float:
         """Mean plate-joint radius (mm): scales rotations to lengths in the condition number."""
@@ -230,6 +282,8 @@ class Machine:
             data.pop("description")
         if not data.get("placement"):
             data.pop("placement", None)
+        if not data["gcode"]["subroutine_path"]:
+            data.pop("gcode")
         return _dump_toml(data)
 
 
@@ -258,7 +312,19 @@ def _unit(v: NDArray[np.float64]) -> NDArray[np.float64]:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _resolve(spec: MachineSpec, source: str) -> Machine:
+def tool_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation that takes −z to the unit ``axis`` by the shortest turn (a half
+    turn about x when the axis points straight up)."""
+    down = np.array([0.0, 0.0, -1.0])
+    v = np.cross(down, axis)
+    c = float(down @ axis)
+    if c < -1.0 + 1e-12:
+        return np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def _resolve(spec: MachineSpec, source: str, folder: Path | None = None) -> Machine:
     from .rotation import matrix_from_rpy
 
     base = spec.base.points()
@@ -280,6 +346,8 @@ def _resolve(spec: MachineSpec, source: str) -> Machine:
         home=home,
         tool_tip=np.array(spec.tool.tip_mm, dtype=np.float64),
         home_rotation=R_home,
+        tool_frame=tool_frame(np.array(spec.tool.axis, dtype=np.float64)),
+        folder=folder,
     )
 
 
@@ -293,8 +361,11 @@ def _field_path(loc: tuple[Any, ...]) -> str:
     return out or "(top level)"
 
 
-def from_dict(data: dict[str, Any], source: str = "<machine>") -> Machine:
-    """Validate a parsed machine file and resolve it; InputError names field and rule."""
+def from_dict(
+    data: dict[str, Any], source: str = "<machine>", folder: Path | None = None
+) -> Machine:
+    """Validate a parsed machine file and resolve it; InputError names field and rule.
+    ``folder`` is where its relative paths (tool table, subroutines) start."""
     try:
         spec = MachineSpec.model_validate(data)
     except ValidationError as exc:
@@ -310,17 +381,17 @@ def from_dict(data: dict[str, Any], source: str = "<machine>") -> Machine:
         if len(texts) > 1:
             msg += "; also " + "; ".join(f"{f}: {m}" for f, m in texts[1:])
         raise InputError(msg, source, field=field) from None
-    return _resolve(spec, source)
+    return _resolve(spec, source, folder)
 
 
-def from_toml(text: str, source: str = "<machine>") -> Machine:
-    """Parse and validate machine-file text."""
+def from_toml(text: str, source: str = "<machine>", folder: Path | None = None) -> Machine:
+    """Parse and validate machine-file text (relative paths from ``folder``)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         line, col = _toml_position(str(exc))
         raise InputError(f"invalid TOML: {exc}", source, line=line, column=col) from None
-    return from_dict(data, source)
+    return from_dict(data, source, folder)
 
 
 def _toml_position(msg: str) -> tuple[int | None, int | None]:
@@ -350,4 +421,4 @@ def load(name_or_path: str | Path) -> Machine:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read machine file: {exc}", name) from None
-    return from_toml(text, name)
+    return from_toml(text, name, path.resolve().parent)

@@ -1,9 +1,10 @@
 """Fixed-tool pose mapping: a machine position on the plate to a top-plate pose.
 
 Machine coordinates are coordinates on the top plate: the point of the
-workpiece the tool should be cutting. The tool tip is fixed at ``tool.tip_mm``
-in the base frame, so the bed must carry that point to it. For a machine
-position p (mm) and rotary axes A, B, C (deg):
+workpiece the tool should be cutting. The tool tip is fixed in the base frame:
+at ``tool.tip_mm`` with no tool length offset, elsewhere on the tool's axis with
+one (:meth:`Machine.tip_at`), so the bed must carry that point to it. For a
+machine position p (mm) and rotary axes A, B, C (deg):
 
     R = Rz(C)·Ry(B)·Rx(A)·R_home,   T = tip − R·p,
 
@@ -21,21 +22,28 @@ from numpy.typing import NDArray
 from ..runtime.compiled import compiled
 from .kernels import euler_of, rotation_of
 from .model import Machine
+from .rotation import matrix_from_rpy
 
 
-def features(machine: Machine, pos: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(12, n): the row-major entries of R and then T, for positions pos (n, 6)."""
+def features(
+    machine: Machine, pos: NDArray[np.float64], tip: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """(12, n): the row-major entries of R and then T, for positions pos (n, 6) and the
+    tool tip of each (n, 3; None: every one at ``tool.tip_mm``)."""
     f = np.empty((12, len(pos)))
     turned = bool(np.any(machine.home[3:] != 0.0))
     pos = np.ascontiguousarray(pos, dtype=np.float64)
-    _feature_rows(pos, turned, machine.home_rotation, machine.tool_tip, f)
+    each = tip is not None
+    tips = np.ascontiguousarray(tip if each else machine.tool_tip[None], dtype=np.float64)
+    _feature_rows(pos, turned, machine.home_rotation, tips, each, f)
     return f
 
 
 @compiled()
-def _feature_rows(pos, turned, R_home, tip, f):  # pragma: no cover - compiled
+def _feature_rows(pos, turned, R_home, tips, each, f):  # pragma: no cover - compiled
     k = math.pi / 180.0
     for j in range(pos.shape[0]):
+        tip = tips[j if each else 0]
         r, p, y = pos[j, 3] * k, pos[j, 4] * k, pos[j, 5] * k
         rotation_of(
             math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y), f, j
@@ -86,3 +94,15 @@ def home_position(machine: Machine) -> NDArray[np.float64]:
     """The machine position (A = B = C = 0) that puts the plate at its home pose."""
     p = machine.home_rotation.T @ (machine.tool_tip - machine.home[:3])
     return np.concatenate([p, np.zeros(3)])
+
+
+def retipped(
+    machine: Machine, pos: tuple[float, ...], old: tuple[float, ...], new: tuple[float, ...]
+) -> NDArray[np.float64]:
+    """The machine position (6,) that keeps the plate's pose at ``pos`` when the tool tip
+    moves from ``old`` to ``new`` (base frame, mm): tip − R·p stays, so
+    p' = p + Rᵀ·(new − old), with A, B, C unchanged."""
+    p = np.array(pos, dtype=np.float64)
+    R = matrix_from_rpy(p[3:]) @ machine.home_rotation
+    p[:3] += R.T @ (np.array(new) - np.array(old))
+    return p

@@ -30,6 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..canon import Arc, Dwell, Event, Feed, Move, PathControl, Rapid
+from ..machine import Machine
+from ..machine.posemap import retipped
 from ..runtime.compiled import compiled
 
 KIND_LINE, KIND_ARC, KIND_BLEND, KIND_HOLD = 0, 1, 2, 3
@@ -71,6 +73,7 @@ class MoveRows:
         self.hold: list[float] = []
         self.arc_rows: list[int] = []
         self.arc: list[tuple] = []  # (plane code, centre a, centre b, sign, turns)
+        self.tip: list[int] = []  # index of the row's tool tip in the builder's tips
 
     def __len__(self) -> int:
         return len(self.kind)
@@ -85,6 +88,7 @@ class MoveRows:
         rows.speed.append(self.speed[-1])
         rows.path.append(self.path[-1])
         rows.hold.append(self.hold[-1])
+        rows.tip.append(self.tip[-1])
         if self.arc_rows and self.arc_rows[-1] == n - 1:
             rows.arc_rows.append(0)
             rows.arc.append(self.arc[-1])
@@ -92,21 +96,46 @@ class MoveRows:
 
 
 def path_blocks(
-    moves: Iterable[Move], limits, start: tuple[float, ...], buffer: int = BUFFER
+    moves: Iterable[Move],
+    limits,
+    start: tuple[float, ...],
+    machine: Machine,
+    buffer: int = BUFFER,
 ) -> Iterator[tuple[Pieces | None, bool]]:
     """The path of a move stream, buffer by buffer: (pieces or None, final).
 
     ``limits`` supplies the feeds, the weighting and the default tolerance (the
-    planner's ``Limits``); ``start`` is the machine position before the first move.
-    The last item has ``final`` True and closes the path at rest.
+    planner's ``Limits``); ``start`` is the machine position before the first move;
+    ``machine`` places the tool's tip under each tool offset. The last item has
+    ``final`` True and closes the path at rest.
+
+    A change of tool offset (a ``tool_offset`` event that moves the tip) is an exact
+    stop: a hold whose position is the one that keeps the plate where it stands with
+    the new tip (:func:`~postproc.machine.posemap.retipped`), so the next move goes
+    on from there; every piece carries the tip it is cut with.
     """
     here = start
     rows = MoveRows(here)
     modes: dict[PathControl, int] = {}
-    builder = PathBuilder(limits, modes)
+    tip = tuple(float(v) for v in machine.tool_tip)
+    tips: dict[tuple, int] = {tip: 0}
+    builder = PathBuilder(limits, modes, tips)
     for m in moves:
         cls = type(m)
-        if cls is Feed or cls is Arc or cls is Rapid:
+        if cls is Event and m.name == "tool_offset":
+            new = tuple(float(v) for v in machine.tip_at(m.value["offset"]))
+            if new == tip:
+                continue
+            here = tuple(float(v) for v in retipped(machine, here, tip, new))
+            tip = new
+            rows.kind.append(KIND_HOLD)
+            rows.end.extend(here)
+            rows.line.append(m.line)
+            rows.speed.append(0.0)
+            rows.path.append(-1)
+            rows.hold.append(0.0)
+            rows.tip.append(tips.setdefault(tip, len(tips)))
+        elif cls is Feed or cls is Arc or cls is Rapid:
             end = m.end
             if end == here and cls is not Arc:
                 continue
@@ -131,6 +160,7 @@ def path_blocks(
             rows.end.extend(end)
             rows.line.append(m.line)
             rows.hold.append(0.0)
+            rows.tip.append(tips[tip])
             here = end
         elif cls is Dwell or (cls is Event and m.stops_motion):
             rows.kind.append(KIND_HOLD)
@@ -139,6 +169,7 @@ def path_blocks(
             rows.speed.append(0.0)
             rows.path.append(-1)
             rows.hold.append(m.seconds if cls is Dwell else 0.0)
+            rows.tip.append(tips[tip])
         else:
             continue
         if len(rows.kind) >= buffer:
@@ -178,6 +209,7 @@ class Pieces:
     turn: NDArray[np.float64]
     hold: NDArray[np.float64]
     stop: NDArray[np.bool_]
+    tip: NDArray[np.float64]
     done: NDArray[np.int64]
     """Leading grid intervals of the piece already planned (a piece split between buffers
     keeps its grid, so buffering never changes the plan)."""
@@ -232,6 +264,7 @@ PIECE_ROWS: dict[str, tuple[tuple[int, ...], type]] = {
     "turn": ((), np.float64),
     "hold": ((), np.float64),
     "stop": ((), np.bool_),
+    "tip": ((3,), np.float64),
     "done": ((), np.int64),
 }
 """One piece of each :class:`Pieces` field: its shape and dtype."""
@@ -439,12 +472,14 @@ class PathBuilder:
     The last motion of a buffer is held back until the next buffer shows the corner
     at its end: :attr:`held` is that move's row, to start the next buffer's rows with.
     ``limits`` supplies the feeds and the weighting; ``modes`` is the planner's list
-    of path-control modes (indexed by ``MoveRows.path``).
+    of path-control modes (indexed by ``MoveRows.path``), ``tips`` of tool tips (by
+    ``MoveRows.tip``).
     """
 
-    def __init__(self, limits, modes: dict[PathControl, int]) -> None:
+    def __init__(self, limits, modes: dict[PathControl, int], tips: dict[tuple, int]) -> None:
         self.lim = limits
         self.modes = modes
+        self.tips = tips
         self.weight = np.array([1.0, 1.0, 1.0] + [limits.rot_scale] * 3)
         self.held: MoveRows | None = None
         self.carry_trim = 0.0
@@ -487,6 +522,8 @@ class PathBuilder:
         p0 = np.empty_like(p1)
         p0[0] = rows.start
         p0[1:] = p1[:-1]
+        hold = kind == KIND_HOLD
+        p0[hold] = p1[hold]  # a hold stands at its own end (a new tip's, when it brings one)
         d = p1 - p0
         arc = np.zeros((n, 7))
         wd = d * self.weight
@@ -512,7 +549,6 @@ class PathBuilder:
             rest = d[ia] * self.weight
             planar = np.abs(sweep) * 0.5 * (r0 + r1)
             length[ia] = np.sqrt(planar**2 + np.einsum("ij,ij->i", rest, rest))
-        hold = kind == KIND_HOLD
         length[hold] = 0.0
         xyz = np.linalg.norm(d[:, :3], axis=1)
         xyz[kind == KIND_ARC] = 1.0  # arcs always move in their plane
@@ -548,6 +584,7 @@ class PathBuilder:
             "tol": tol,
             "stop_mode": (mode_code == 2) | hold,
             "coef": np.zeros((n, 6, 6)),  # moves are no blends: for the evaluation kernel
+            "tip": np.array(list(self.tips), dtype=np.float64)[np.array(rows.tip)],
         }
         return mv
 
@@ -700,6 +737,7 @@ class PathBuilder:
                     turn=turn,
                     hold=np.zeros(m),
                     stop=np.zeros(m, dtype=bool),
+                    tip=mv["tip"][c],  # a new tip comes with a hold: never inside a blend
                     done=np.zeros(m, dtype=np.int64),
                 )
             )
@@ -735,5 +773,6 @@ def _as_pieces(
         turn=np.abs(mv["arc"][idx, 6]),
         hold=mv["hold"][idx],
         stop=stop,
+        tip=mv["tip"][idx],
         done=np.zeros(m, dtype=np.int64),
     )

@@ -4,7 +4,8 @@ Reading the program and building its blended path is half of a job's work and
 needs nothing back from the timing stage, so with two cores it runs beside the
 planner: the worker reads the :class:`~postproc.program.Program` itself and puts
 each buffer's pieces in a shared-memory ring (:mod:`postproc.ring`), naming the
-slot, with the interpreter's warnings, in a message through a pipe. The worker
+slot, with the interpreter's warnings and the tool offsets taken into use, in a
+message through a pipe. The worker
 runs at most ``AHEAD`` blocks ahead of the planner, so memory stays bounded. An
 error in the worker (a G-code error with its file, line and column) is raised
 again in the planner's process, at the point of the stream where it happened.
@@ -15,10 +16,11 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator
 
+from ..machine import Machine
 from ..runtime.processes import keep_freed_memory, worker_context
 from ..runtime.ring import Ring
 from .path import BLOCK_PIECES, PIECE_ROWS, Pieces, path_blocks
-from .program import Program
+from .program import Program, ToolUse
 
 AHEAD = 3
 """Blocks the path worker may have built and the planner not yet taken (the ring's
@@ -28,15 +30,22 @@ side waited about a second per 300 k lines)."""
 
 
 def remote_path_blocks(
-    program: Program, limits, start: tuple[float, ...], warn: Callable[[str], None]
+    program: Program,
+    limits,
+    start: tuple[float, ...],
+    machine: Machine,
+    warn: Callable[[str], None],
+    tool: Callable[[ToolUse], None],
 ) -> Iterator[tuple[Pieces | None, bool]]:
     """What :func:`postproc.path.path_blocks` yields for the program's placed moves from
-    the plate position ``start``, computed in a worker process; ``warn`` receives the
-    interpreter's warnings (as text) in program order."""
+    the plate position ``start`` on ``machine``, computed in a worker process; ``warn``
+    receives the interpreter's warnings (as text) and ``tool`` the tool offsets taken
+    into use, in program order."""
     ctx = worker_context()
     ring = Ring(ctx, PIECE_ROWS, BLOCK_PIECES, AHEAD)
     recv_end, send_end = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_serve, args=(send_end, ring, program, limits, start), daemon=True)
+    args = (send_end, ring, program, limits, start, machine)
+    proc = ctx.Process(target=_serve, args=args, daemon=True)
     try:
         proc.start()
         send_end.close()
@@ -50,10 +59,12 @@ def remote_path_blocks(
                 ) from None
             if kind == "error":
                 raise payload[0]
-            slot, n, final, warnings = payload
+            slot, n, final, warnings, tools = payload
             pieces = None if slot is None else Pieces(**ring.take(slot, n))
             for w in warnings:
                 warn(w)
+            for t in tools:
+                tool(t)
             yield pieces, final
             if final:
                 break
@@ -66,7 +77,9 @@ def remote_path_blocks(
         ring.close()
 
 
-def _serve(conn, ring: Ring, program: Program, limits, start: tuple[float, ...]) -> None:
+def _serve(
+    conn, ring: Ring, program: Program, limits, start: tuple[float, ...], machine: Machine
+) -> None:
     """Worker process: the path blocks of the program into the ring, each named in a
     message with the warnings so far; an error is sent instead, to be raised there."""
     keep_freed_memory()
@@ -77,14 +90,19 @@ def _serve(conn, ring: Ring, program: Program, limits, start: tuple[float, ...])
             raise BrokenPipeError("the planner's process is gone")
 
     warnings: list[str] = []
+    tools: list[ToolUse] = []
     try:
         try:
             for pieces, final in path_blocks(
-                program.placed_moves(start, lambda w: warnings.append(str(w))), limits, start
+                program.placed_moves(start, lambda w: warnings.append(str(w)), tools.append),
+                limits,
+                start,
+                machine,
             ):
                 slot, n = (None, 0) if pieces is None else ring.put(pieces.arrays(), waiting)
-                conn.send(("block", slot, n, final, warnings[:]))
+                conn.send(("block", slot, n, final, warnings[:], tools[:]))
                 warnings.clear()
+                tools.clear()
         except KeyboardInterrupt:  # Ctrl-C reaches the whole group: the planner decides
             pass
         except Exception as exc:  # report in the planner's process, never hang it

@@ -1,8 +1,8 @@
 """A program to run and how to read it: the interpreter's options and the fixture.
 
-:class:`Program` holds plain data only (a path or the text itself, strings and
-numbers), so a worker process can be handed one and read the program itself
-instead of receiving a million canonical moves through a pipe.
+:class:`Program` holds plain data only (a path or the text itself, strings, numbers
+and the tool table), so a worker process can be handed one and read the program
+itself instead of receiving a million canonical moves through a pipe.
 """
 
 from __future__ import annotations
@@ -10,16 +10,32 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-from ..canon import Move
-from ..gcode import GCodeWarning, parse_file, parse_text
+from ..canon import Event, Move
+from ..gcode import GCodeWarning, ToolTable, parse_file, parse_text, write_var_file
+from ..gcode.inifile import IniSettings
+from ..gcode.interpreter import MAX_BLOCKS
 from .fixture import Fixture
+
+
+@dataclass(frozen=True)
+class ToolUse:
+    """A tool length offset taken into use: at ``line``, the offset of ``tool`` (None:
+    given in the program, or G49's none), x, y, z in mm on LinuxCNC's axes."""
+
+    line: int
+    tool: int | None
+    offset: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
 class Program:
     """``program`` is a file path, or the program text itself when ``text`` is True;
-    ``source`` names it in messages. The rest are the interpreter's options and where
-    the program's zero sits on the plate."""
+    ``source`` names it in messages. The rest are the interpreter's options (see
+    :class:`~postproc.gcode.Interpreter`) and where the program's zero sits on the
+    plate. ``var_out`` is the parameter file written when the program has run to its
+    end (as LinuxCNC writes it on exit: the parameters ``var_in`` lists, and the
+    required ones). ``own_folder`` False keeps ``o<name> call`` out of the program
+    file's folder (the subroutine path only). ``ini`` is what a LinuxCNC INI file sets."""
 
     program: str
     text: bool
@@ -28,29 +44,56 @@ class Program:
     block_delete: bool = False
     parameters: dict[int, float] | None = None
     fixture: Fixture = field(default_factory=Fixture)
+    tools: ToolTable | None = None
+    subroutine_path: tuple[str, ...] = ()
+    max_blocks: int = MAX_BLOCKS
+    curve_tolerance: float | None = None
+    var_in: str | None = None
+    var_out: str | None = None
+    own_folder: bool = True
+    ini: IniSettings | None = None
 
     def moves(
         self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
     ) -> Iterator[Move]:
         """The canonical moves from ``position`` (the program's machine coordinates), unplaced."""
+        var_out, var_in = self.var_out, self.var_in
         kw = dict(
             strict=self.strict,
             block_delete=self.block_delete,
             parameters=self.parameters,
             warn=warn or (lambda w: None),
             position=position,
+            tools=self.tools,
+            subroutine_path=self.subroutine_path,
+            max_blocks=self.max_blocks,
+            curve_tolerance=self.curve_tolerance,
+            save=None if var_out is None else (lambda v: write_var_file(var_out, v, var_in)),
+            ini=self.ini,
         )
         if self.text:
             return parse_text(self.program, source=self.source, **kw)
-        return parse_file(self.program, **kw)
+        return parse_file(self.program, self.own_folder, **kw)
 
     def position_of(self, start: tuple[float, ...]) -> tuple[float, ...]:
         """Where the program sees the plate position ``start``, through the fixture."""
         return tuple(float(v) for v in self.fixture.to_machine(start))
 
     def placed_moves(
-        self, start: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
+        self,
+        start: tuple[float, ...],
+        warn: Callable[[GCodeWarning], None] | None = None,
+        tool: Callable[[ToolUse], None] | None = None,
     ) -> Iterator[Move]:
         """The moves on the plate, the program starting where the plate position ``start``
-        puts it through the fixture."""
-        return self.fixture.apply(self.moves(self.position_of(start), warn), self.source)
+        puts it through the fixture; ``tool`` hears of each tool offset taken into use."""
+        moves = self.fixture.apply(self.moves(self.position_of(start), warn), self.source)
+        return moves if tool is None else _watch_tools(moves, tool)
+
+
+def _watch_tools(moves: Iterator[Move], tool: Callable[[ToolUse], None]) -> Iterator[Move]:
+    for m in moves:
+        if type(m) is Event and m.name == "tool_offset":
+            v = m.value
+            tool(ToolUse(m.line, v["tool"], tuple(float(x) for x in v["offset"])))
+        yield m

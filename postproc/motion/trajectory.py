@@ -58,12 +58,16 @@ SLOWED_KEPT = 1000
 
 
 class SampleBlock(NamedTuple):
-    """A run of consecutive samples: times (s), G-code lines and machine positions."""
+    """A run of consecutive samples: times (s), G-code lines, machine positions and the
+    tool tip each is cut with."""
 
     t: NDArray[np.float64]
     line: NDArray[np.int64]
     pos: NDArray[np.float64]
     """(n, 6): x, y, z in mm and a, b, c in deg, machine coordinates."""
+    tip: NDArray[np.float64] | None = None
+    """(n, 3): the tool tip in the base frame (mm); None when it is ``tool.tip_mm``
+    throughout (no tool offset)."""
 
 
 @dataclass(frozen=True)
@@ -130,7 +134,7 @@ class Planner:
 
     def samples(self, moves: Iterable[Move]) -> Iterator[SampleBlock]:
         """Sample blocks (at most CHUNK samples each) covering the whole program."""
-        return self.timed(path_blocks(moves, self.limits, self.start, self.BUFFER))
+        return self.timed(path_blocks(moves, self.limits, self.start, self.machine, self.BUFFER))
 
     def timed(self, blocks: Iterable[tuple[Pieces | None, bool]]) -> Iterator[SampleBlock]:
         """Sample blocks of a path given as :func:`postproc.path.path_blocks` yields it
@@ -179,6 +183,7 @@ class _Timeline:
         self.t_end = 0.0
         self.k = 0  # next sample index (time k·dt)
         self.last_pos = np.array(planner.start, dtype=np.float64)
+        self.last_tip = planner.machine.tool_tip
         self.last_line = 0
         self._new_buffers()
         self.slowed_lines = np.empty(0, dtype=np.int64)  # the most slowed lines so far
@@ -222,8 +227,9 @@ class _Timeline:
             m = min(k_end - self.k, Planner.CHUNK - self.out_n)
             i = _fill(
                 pieces.kind, pieces.length, pieces.p0, pieces.d, pieces.arc, pieces.coef,
-                pieces.line_a, pieces.line_b, g.piece, g.sa, g.sb, t0, dur, v, acc,
+                pieces.line_a, pieces.line_b, pieces.tip, g.piece, g.sa, g.sb, t0, dur, v, acc,
                 self.k, dt, i, self.out_n, m, self.out_t, self.out_line, self.out_pos,
+                self.out_tip,
             )  # fmt: skip
             self.out_n += m
             self.k += m
@@ -232,6 +238,7 @@ class _Timeline:
         last = n - 1
         (end,) = evaluate(pieces, g.piece[last : last + 1], g.sb[last : last + 1], 0)
         self.last_pos = end[0]
+        self.last_tip = pieces.tip[g.piece[last]]
         self.last_line = int(g.line[last])
 
     def _count_slowed(self, g: _Grid, x: NDArray, n: int) -> None:
@@ -292,6 +299,7 @@ class _Timeline:
         self.out_t[j] = self.k * self.p.dt
         self.out_line[j] = self.last_line
         self.out_pos[j] = self.last_pos
+        self.out_tip[j] = self.last_tip
         self.out_n += 1
         self.k += 1
         yield self._flush()
@@ -300,23 +308,28 @@ class _Timeline:
         self.out_t = np.empty(Planner.CHUNK)
         self.out_line = np.empty(Planner.CHUNK, dtype=np.int64)
         self.out_pos = np.empty((Planner.CHUNK, 6))
+        self.out_tip = np.empty((Planner.CHUNK, 3))
         self.out_n = 0
 
     def _flush(self) -> SampleBlock:
         n = self.out_n
-        block = SampleBlock(self.out_t[:n], self.out_line[:n], self.out_pos[:n])
+        tip = self.out_tip[:n]
+        same = bool(np.all(tip == self.p.machine.tool_tip))
+        block = SampleBlock(
+            self.out_t[:n], self.out_line[:n], self.out_pos[:n], None if same else tip
+        )
         self._new_buffers()
         return block
 
 
 @compiled()
 def _fill(
-    kind, length, p0, d, arc, coef, line_a, line_b, piece, sa, sb, t0, dur, v, acc,
-    k0, dt, i, j0, m, out_t, out_line, out_pos,
+    kind, length, p0, d, arc, coef, line_a, line_b, tip, piece, sa, sb, t0, dur, v, acc,
+    k0, dt, i, j0, m, out_t, out_line, out_pos, out_tip,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Samples k0 … k0 + m − 1 (times k·dt) into rows j0 … of the outputs: the interval
     each falls in (from interval i on: times only grow), s there under its constant s̈,
-    the position and the line. Returns the interval the last sample fell in."""
+    the position, the line and the tool tip. Returns the interval the last sample fell in."""
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
     n = len(t0)
     for j in range(m):
@@ -330,6 +343,8 @@ def _fill(
         out_t[j0 + j] = t
         for a in range(6):
             out_pos[j0 + j, a] = P[a]
+        for a in range(3):
+            out_tip[j0 + j, a] = tip[p, a]
         # a blend's second half belongs to the move after it
         out_line[j0 + j] = line_b[p] if s >= 0.5 * length[p] else line_a[p]
     return i
@@ -360,7 +375,7 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
         pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, pc.feed, pc.feed_rot,
         _legs_follow(machine, lim, pc),
         piece, sa, sb, delta,
-        machine.base_joints, machine.plate_joints, machine.tool_tip, machine.home_rotation,
+        machine.base_joints, machine.plate_joints, pc.tip, machine.home_rotation,
         lims, xcap, speed_of, offs, used, A, B, H,
     )  # fmt: skip
     last_of_piece = np.flatnonzero(np.append(piece[1:] != piece[:-1], True))
@@ -501,7 +516,7 @@ REACH_BLEND = (0.0, 1.0, 2.0)
 @compiled()
 def _constraints(
     kind, length, p0, d, arc, coef, feed, feed_rot, follow, piece, sa, sb, delta,
-    base, plate, tip, R_home, lims, xcap, speed_of, offs, used, A, B, H,
+    base, plate, tips, R_home, lims, xcap, speed_of, offs, used, A, B, H,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every limit as rows |A·u + B·x| ≤ H per interval, speed caps at the grid points.
 
@@ -566,7 +581,7 @@ def _constraints(
                 for k in range(6):
                     q1[k], q2[k] = 0.0, 0.0
             elif not cached:
-                leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J)
+                leg_rates(P, dP, ddP, base, plate, tips[p], R_home, R_work, q1, q2, J)
                 for j in range(6):  # an axis at rest adds nothing
                     h_moving[j] = h_axis[j] if dP[j] != 0.0 or ddP[j] != 0.0 else 0.0
                 for k in range(6):

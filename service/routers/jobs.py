@@ -25,16 +25,15 @@ from starlette.concurrency import run_in_threadpool
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
-from postproc.gcode import parse_file
-from postproc.machine.posemap import home_position
 from postproc.motion.estimate import duration_bound
 from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS
+from postproc.pipeline import Job
 
 from .. import uploads
 from ..deps import JOB_ID, ROW, SETTINGS, STORE, authorized, result_file, wake_of
 from ..formats import FORMAT, FORMATS, negotiate, stream_responses, table
 from ..problems import Problem, from_input_error
-from ..runner import CapExceeded, check_caps, disk_free, resolve_machine
+from ..runner import CapExceeded, check_caps, disk_free, options_of, resolve_machine
 from ..schemas import (
     TERMINAL,
     JobList,
@@ -219,6 +218,12 @@ async def submit(request: Request, settings: SETTINGS, store: STORE, wake: WAKE)
             )
         _check_name(name)
         options, machine = JobOptions.from_fields(fields)
+        if options.max_blocks is not None and options.max_blocks > settings.max_blocks:
+            raise Problem(
+                422,
+                f"max_blocks: at most the server's cap, {settings.max_blocks:,}",
+                field="max_blocks",
+            )
         try:
             m = await run_in_threadpool(resolve_machine, store, machine)
         except InputError as exc:
@@ -428,10 +433,10 @@ def _validate(
     if not seen_code:
         raise Problem(400, "empty program: no G-code in it", "Invalid program")
     if size <= settings.sync_validate_bytes:
-        start = tuple(float(v) for v in home_position(m))
         try:
-            moves = parse_file(path, strict=options.strict, warn=lambda w: None, position=start)
-            bound = duration_bound(m, moves, start)
+            probe = Job(path, m, options_of(settings, options.model_dump()), source=name)
+            moves = probe.program_moves(probe.program_start)
+            bound = duration_bound(m, moves, probe.program_start)
         except InputError as exc:
             p = from_input_error(exc, 400, "Invalid program")
             p.extra["file"] = name

@@ -109,6 +109,19 @@ async def register_machine(request: Request, settings: SETTINGS, store: STORE) -
         raise Problem(422, "machine file is not UTF-8 text") from None
     except InputError as exc:
         raise from_input_error(exc, 422, "Invalid machine file") from None
+    for key, given in (
+        ("tool.table", m.spec.tool.table),
+        ("gcode.subroutine_path", m.spec.gcode.subroutine_path),
+    ):
+        if given:
+            raise Problem(
+                422,
+                f"{key}: names files on the server, which a client may not: give the tool "
+                "table as the job's tool_table option; subroutine folders are the server's "
+                "--subroutine-path",
+                "Invalid machine file",
+                field=key,
+            )
     name = m.name
     if name in machine_mod.presets() or not re.fullmatch(r"[A-Za-z0-9._-]{1,100}", name):
         raise Problem(

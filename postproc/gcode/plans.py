@@ -1,0 +1,226 @@
+"""Shortcuts for the lines a loop runs again and again.
+
+A loop's body is read once and then run many times, so its lines are worth a plan:
+for a line's text, once parsed, a closure that does what the full way would do for
+the common case, without building a block. There are three kinds: parameter
+assignments alone; a plain motion line whose numbers are expressions (it ends in the
+fast lane); and the O-words of loops and branches in their steady state (a ``while``
+or ``if`` whose label is known, an ``endwhile`` jumping back). A plan returns None,
+having changed nothing, wherever the full way must decide (an error to report, a
+state it does not know: skipping, a definition, a label not yet recorded); else True
+for a line done, or the :class:`~.control.Jump` to read next from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from .control import Jump
+from .expressions import ExprError
+from .parameters import READ_ONLY
+from .parser import Assign, Statement, Word
+
+if TYPE_CHECKING:
+    from .interpreter import Interpreter
+
+Plan = Callable[[], "bool | Jump | None"]
+SLOTS = {letter: k for k, letter in enumerate("xyzabcijf")}
+"""The fast lane's value slots (its ``v``), by word letter."""
+
+
+def plan_of(it: Interpreter, stmt: Statement) -> Plan | None:
+    """The plan of a parsed line without a comment, or None where it has none."""
+    if stmt.oword is not None:
+        return _oword(it, stmt) if not stmt.items else None
+    items = stmt.items
+    if not items:
+        return None
+    if all(type(item) is Assign for item in items):
+        return _assignments(it, items)
+    return _motion(it, items)
+
+
+def _assignments(it: Interpreter, items: list) -> Plan | None:
+    params = it.params
+    targets: list[int | str] = []
+    for item in items:
+        target = item.target
+        if isinstance(target, str):
+            if target in params.predefined or target.startswith(("_ini[", "_hal[")):
+                return None
+            targets.append(target)
+        elif target.const is not None and target.const == int(target.const):
+            n = int(target.const)
+            if not 1 <= n < params.size or n in READ_ONLY:
+                return None
+            targets.append(n)
+        else:
+            return None
+    nodes = [item.node for item in items]
+    if len(nodes) == 1 and isinstance(targets[0], str):
+        name, fn = targets[0], nodes[0].fn
+        if name.startswith("_"):
+            store = params.globals
+
+            def one_global() -> bool | None:
+                try:
+                    store[name] = fn(params)
+                except ExprError:
+                    return None
+                return True
+
+            return one_global
+
+        def one_local() -> bool | None:
+            try:
+                params.frames[-1][name] = fn(params)
+            except ExprError:
+                return None
+            return True
+
+        return one_local
+
+    def assign() -> bool | None:
+        try:  # every value read before any is stored, as LinuxCNC reads a line
+            values = [n.const if n.const is not None else n.fn(params) for n in nodes]
+        except ExprError:
+            return None
+        for target, value in zip(targets, values, strict=True):
+            params.assign(target, value)
+        return True
+
+    return assign
+
+
+def _motion(it: Interpreter, items: list) -> Plan | None:
+    slots: dict[str, int] = {}
+    g = -1
+    for item in items:
+        if type(item) is not Word or item.letter in slots:
+            return None
+        if item.letter == "g":
+            if item.node.const not in (0.0, 1.0, 2.0, 3.0) or g >= 0:
+                return None
+            g = int(item.node.const)
+            continue
+        slot = SLOTS.get(item.letter)
+        if slot is None:
+            return None
+        slots[item.letter] = slot
+    words = [(slots[item.letter], item.node) for item in items if item.letter != "g"]
+    fast = it._fast_lane
+    params = it.params
+
+    def move() -> bool | None:
+        if not it.fast_ok:
+            return None
+        v = [math.nan] * 9
+        try:
+            for slot, node in words:
+                v[slot] = node.const if node.const is not None else node.fn(params)
+        except ExprError:
+            return None
+        if v[8] < 0:  # a negative feed: the full way says so
+            return None
+        got = fast(g, v, it.move_line)
+        if got is None:
+            return None
+        it._started = True
+        if got is not it.NOTHING:
+            it.emit(got)
+        return True
+
+    return move
+
+
+def _oword(it: Interpreter, stmt: Statement) -> Plan | None:
+    """while / endwhile / if / else / endif in their steady state (see the module doc)."""
+    ow = stmt.oword
+    assert ow is not None
+    kind, label, node = ow.kind, ow.label, ow.value
+    if not isinstance(label, str) or kind not in ("while", "endwhile", "if", "else", "endif"):
+        return None
+    flow, params = it.flow, it.params
+
+    def value() -> float:
+        return node.const if node.const is not None else node.fn(params)
+
+    def here_label(name: str, wanted: str):
+        found = flow.labels.get(name)
+        if found is None or found.kind != wanted:
+            return None
+        return found
+
+    def opened(opener: str) -> tuple[str, float] | None:
+        """(label, condition) of a while or if read again where it was first read."""
+        if flow.defining or node is None:
+            return None
+        name = flow.scoped(opener, label)
+        found = here_label(name, opener)
+        if found is None or found.mark.line != it.line_no or found.source != it.src.name:
+            return None
+        try:
+            return name, value()
+        except ExprError:
+            return None
+
+    if kind == "while":
+
+        def while_() -> bool | None:
+            got = opened("while")
+            if got is None:
+                return None
+            if not got[1]:
+                flow.skipping = got[0]
+                flow.skip_start = it.line_no
+            return True
+
+        return while_
+    if kind == "endwhile":
+
+        def endwhile() -> bool | Jump | None:
+            if flow.defining:
+                return None
+            found = here_label(flow.scoped("endwhile", label), "while")
+            if found is None:
+                return None
+            return Jump(found.source, found.mark)
+
+        return endwhile
+    if kind == "if":
+
+        def if_() -> bool | None:
+            got = opened("if")
+            if got is None:
+                return None
+            flow.executed_if = bool(got[1])
+            if not got[1]:
+                flow.skipping = got[0]
+                flow.skip_start = it.line_no
+            return True
+
+        return if_
+    if kind == "else":
+
+        def else_() -> bool | None:
+            if flow.defining:
+                return None
+            name = flow.scoped("else", label)
+            if here_label(name, "if") is None:
+                return None
+            if flow.executed_if:
+                flow.skipping = name
+                flow.skip_start = it.line_no
+            return True
+
+        return else_
+
+    def endif() -> bool | None:
+        if flow.defining or here_label(flow.scoped("endif", label), "if") is None:
+            return None
+        flow.executed_if = True
+        return True
+
+    return endif
