@@ -3,7 +3,9 @@
 Run: python benchmarks/service.py [--jobs 100] [--workers N]
 Starts `hexapod serve` on 127.0.0.1 (ephemeral port, fresh data folder), fires
 the submissions at once from 100 client tasks, and prints the accepted count,
-the p50/p99 accept latency and the jobs completed per second.
+the p50/p99 accept latency and the jobs completed per second, beside the p99 of
+as many concurrent GET /healthz, sent before the submissions (idle) and after them
+(while the jobs run).
 """
 
 from __future__ import annotations
@@ -42,10 +44,20 @@ async def run(url: str, n: int) -> None:
             )
             return r, time.perf_counter() - t
 
+        async def health(_: int):
+            t = time.perf_counter()
+            r = await c.get("/healthz")
+            return r, time.perf_counter() - t
+
+        async def burst(call) -> tuple[list, list[float]]:
+            answers = await asyncio.gather(*(call(k) for k in range(n)))
+            return answers, sorted(dt for _, dt in answers)
+
+        _, idle = await burst(health)
         t0 = time.perf_counter()
-        answers = await asyncio.gather(*(submit(k) for k in range(n)))
+        answers, lat = await burst(submit)
         accepted = [r.json()["id"] for r, _ in answers if r.status_code == 202]
-        lat = sorted(dt for _, dt in answers)
+        _, busy = await burst(health)  # the same concurrency, while the jobs run
         pending = set(accepted)
         while pending:
             listed = (await c.get("/api/v1/jobs", params={"limit": 500})).json()["items"]
@@ -54,9 +66,18 @@ async def run(url: str, n: int) -> None:
             }
             await asyncio.sleep(0.05)
         elapsed = time.perf_counter() - t0
-    p = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] * 1000  # noqa: E731
+
+    def p(values: list[float], q: float) -> float:
+        return values[min(len(values) - 1, int(q * len(values)))] * 1000
+
     print(
-        f"accepted {len(accepted)}/{n}; accept latency p50 {p(0.50):.1f} ms, p99 {p(0.99):.1f} ms"
+        f"accepted {len(accepted)}/{n}; accept latency p50 {p(lat, 0.5):.1f} ms, "
+        f"p99 {p(lat, 0.99):.1f} ms"
+    )
+    print(
+        f"GET /healthz, {n} at once: p99 {p(idle, 0.99):.1f} ms idle, "
+        f"{p(busy, 0.99):.1f} ms while the jobs run; accept p99 / healthz p99 = "
+        f"{p(lat, 0.99) / p(idle, 0.99):.1f}x idle, {p(lat, 0.99) / p(busy, 0.99):.1f}x busy"
     )
     print(f"all {len(accepted)} jobs done in {elapsed:.2f} s: {len(accepted) / elapsed:.1f} jobs/s")
 

@@ -343,3 +343,10 @@ def _hub(args: argparse.Namespace) -> int:
             f"cannot listen on 127.0.0.1:{args.port}: {exc.strerror}", "--port"
         ) from None
     return 0
+
+
+def warm_servo() -> None:
+    """``hexapod warmup``'s part here: the simulated drives' kernels (a short step)."""
+    from .servo import step_response
+
+    step_response(duration=0.01)

@@ -46,8 +46,20 @@ def _store_args(p: argparse.ArgumentParser) -> None:
     )
     d = Settings()
     for flag, kind, default, metavar, what in (
-        ("--max-duration", float, d.max_duration_s, "S", "cap on a job's planned duration, s"),
-        ("--max-samples", int, d.max_samples, "N", "cap on a job's samples"),
+        (
+            "--max-duration",
+            float,
+            d.max_duration_s,
+            "S",
+            "cap on a job's planned duration, s (default: none; the disk decides)",
+        ),
+        (
+            "--max-samples",
+            int,
+            d.max_samples,
+            "N",
+            "cap on a job's samples (default: none; the disk decides)",
+        ),
         (
             "--max-blocks",
             int,
@@ -63,9 +75,8 @@ def _store_args(p: argparse.ArgumentParser) -> None:
             "disk space kept free: below it new jobs are refused and running ones stop",
         ),
     ):
-        p.add_argument(
-            flag, type=kind, default=default, metavar=metavar, help=f"{what} (default: %(default)s)"
-        )
+        shown = "" if default is None else " (default: %(default)s)"
+        p.add_argument(flag, type=kind, default=default, metavar=metavar, help=what + shown)
     p.add_argument(
         "--subroutine-path",
         metavar="DIR[:DIR]",
@@ -85,7 +96,9 @@ def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
             f"({MIN_LEASE_BEATS} heartbeats of {HEARTBEAT_S:g} s), or healthy jobs are re-queued",
             "--lease",
         )
-    if not args.max_duration > 0 or args.max_samples < 1 or args.min_free < 0:
+    bad_duration = args.max_duration is not None and not args.max_duration > 0
+    bad_samples = args.max_samples is not None and args.max_samples < 1
+    if bad_duration or bad_samples or args.min_free < 0:
         raise InputError(
             "--max-duration, --max-samples must be positive, --min-free not negative",
             "--max-duration",

@@ -28,7 +28,7 @@ from postproc.errors import InputError
 from postproc.gcode import tool_table_of
 from postproc.motion.estimate import DurationBound, duration_bound
 from postproc.motion.fixture import Fixture
-from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS, open_sink
+from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS, npy_row_bytes, open_sink
 from postproc.pipeline import Job, Options
 from postproc.placement import Bounds, place
 
@@ -108,29 +108,63 @@ class _Heartbeat(threading.Thread):
                 return
 
 
+RESULTS = (("legs.npy", LEG_COLUMNS, "lengths"), ("poses.npy", POSE_COLUMNS, "pose"))
+"""The sample files a job writes: name, columns, the frame's field."""
+SAMPLE_BYTES = sum(npy_row_bytes(columns) for _, columns, _ in RESULTS)
+"""Bytes each planned sample takes on disk, over all of a job's sample files."""
+
+
 class CapExceeded(Exception):
     """The job went over a cap (duration, samples) or the disk reserve while it ran."""
 
-    def __init__(self, detail: str, title: str) -> None:
+    def __init__(self, detail: str, title: str, status: int = 422) -> None:
         super().__init__(detail)
-        self.problem = {"type": "about:blank", "title": title, "status": 422, "detail": detail}
+        self.status = status
+        self.problem = {"type": "about:blank", "title": title, "status": status, "detail": detail}
 
 
-def check_caps(settings: Settings, machine, bound: DurationBound, rate_hz: float | None) -> None:
-    """Raise :class:`CapExceeded` if the duration's lower bound is already over a cap."""
+def check_caps(
+    settings: Settings, machine, bound: DurationBound, rate_hz: float | None, free: int
+) -> None:
+    """Raise :class:`CapExceeded` if the duration's lower bound is already over a cap, or
+    its samples would not fit the ``free`` bytes beyond the disk reserve."""
     cycle = 1.0 / rate_hz if rate_hz else machine.cycle_s
-    if bound.total > settings.max_duration_s:
+    if settings.max_duration_s is not None and bound.total > settings.max_duration_s:
         raise CapExceeded(
             f"the program runs at least {bound.total:.0f} s, over the "
             f"{settings.max_duration_s:g} s cap on a job's duration",
             "Job over its duration cap",
         )
-    if bound.total / cycle > settings.max_samples:
+    samples = bound.total / cycle
+    if settings.max_samples is not None and samples > settings.max_samples:
         raise CapExceeded(
-            f"the program needs at least {bound.total / cycle:,.0f} samples, over the "
+            f"the program needs at least {samples:,.0f} samples, over the "
             f"{settings.max_samples:,} cap on a job's samples",
             "Job over its sample cap",
         )
+    check_room(settings, samples * SAMPLE_BYTES, free, "the program")
+
+
+def check_room(settings: Settings, need: float, free: int, what: str) -> None:
+    """Raise :class:`CapExceeded` (507) if ``need`` bytes would eat into the disk reserve."""
+    room = free - settings.min_free_bytes
+    if need > room:
+        raise CapExceeded(
+            f"{what} needs at least {need:,.0f} bytes of results ({SAMPLE_BYTES} bytes a "
+            f"sample), and the disk has {max(room, 0):,} bytes free beyond the "
+            f"{settings.min_free_bytes:,} the service keeps",
+            "Results would not fit the disk",
+            507,
+        )
+
+
+def _check_running_caps(settings: Settings, t: float, samples: int, line: int) -> None:
+    """Raise :class:`CapExceeded` once planning has gone past the duration or sample cap."""
+    over_t = settings.max_duration_s is not None and t > settings.max_duration_s
+    over_n = settings.max_samples is not None and samples > settings.max_samples
+    if over_t or over_n:
+        cap = f"{settings.max_duration_s:g} s" if over_t else f"{settings.max_samples:,} samples"
+        raise CapExceeded(f"planned past the {cap} cap at line {line}", "Job over its caps")
 
 
 def disk_free(settings: Settings) -> int:
@@ -161,7 +195,8 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
         program = settings.programs / f"{job_id}.ngc"
         probe = Job(program, m, options, source=row.program_name)
         bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)
-        check_caps(settings, m, bound, options.rate_hz)
+        cycle = 1.0 / options.rate_hz if options.rate_hz else m.cycle_s
+        check_caps(settings, m, bound, options.rate_hz, disk_free(settings))
 
         at = {"line": -1, "since": 0.0}  # the line last reported and the time it first was
 
@@ -184,25 +219,22 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
             placement = found.as_dict()
             options = replace(options, fixture=found.fixture)
         job = Job(program, m, options, source=row.program_name, progress=progress)
-        sinks = [
-            (open_sink(out / "legs.npy", LEG_COLUMNS), "lengths"),
-            (open_sink(out / "poses.npy", POSE_COLUMNS), "pose"),
-        ]
+        sinks = [(open_sink(out / name, columns), field) for name, columns, field in RESULTS]
         samples = 0
         for frame in job.frames():
             samples += len(frame.t)
-            if frame.t[-1] > settings.max_duration_s or samples > settings.max_samples:
-                raise CapExceeded(
-                    f"planned past the caps ({settings.max_duration_s:g} s, "
-                    f"{settings.max_samples:,} samples) at line {int(frame.line[-1])}",
-                    "Job over its caps",
-                )
-            if disk_free(settings) < settings.min_free_bytes:
+            line = int(frame.line[-1])
+            _check_running_caps(settings, frame.t[-1], samples, line)
+            free = disk_free(settings)
+            if free < settings.min_free_bytes:
                 raise CapExceeded(
                     f"the disk has less than the {settings.min_free_bytes:,} bytes the "
                     "service keeps free; the job stopped and its partial results were removed",
                     "Disk reserve reached",
+                    507,
                 )
+            rest = bound.remaining(line) / cycle * SAMPLE_BYTES  # at least this much more
+            check_room(settings, rest, free, f"the rest of the program after line {line}")
             for sink, name in sinks:
                 sink.write(frame.t, frame.line, getattr(frame, name))
         for sink, _ in sinks:

@@ -32,12 +32,14 @@ class Settings:
     sync_validate_bytes: int = 1 << 20
     """Programs up to this size are interpreted while the request waits (errors 400)."""
     max_attempts: int = 3
-    max_duration_s: float = 4 * 3600.0
-    """A job planned longer than this fails (at submission when its bound shows it)."""
-    max_samples: int = 20_000_000
-    """A job of more samples fails (about 2.6 GB of legs and poses NPY)."""
+    max_duration_s: float | None = None
+    """A job planned longer than this fails (None, the default: no cap; the disk decides)."""
+    max_samples: int | None = None
+    """A job of more samples fails (None, the default: no cap; the disk decides)."""
     min_free_bytes: int = 1 << 30
-    """New jobs are refused, and a running one stops, with less than this free on disk."""
+    """The disk reserve. A job whose results would leave less than this free is refused:
+    at submission when its duration's lower bound shows it, else as soon as planning
+    does; below it no new job is accepted and a running one stops."""
     loopback_only: bool = False
     """Answer only loopback Host names (a keyless server on a loopback address)."""
     max_blocks: int = 10_000_000

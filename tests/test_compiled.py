@@ -42,11 +42,17 @@ def test_a_job_leaves_each_cached_kernel_one_signature(tmp_path):
     post = ["post", str(prog), "-o", str(tmp_path / "legs.npy")]
     report = str(tmp_path / "r.json")
     hil = ["hil", str(prog), "--loop", "servo", "--feed-forward", "--report", report]
-    for args in (post, hil):
+    said = []
+    for args in (post, hil, post):
         run = subprocess.run(
             [sys.executable, "-m", "postproc.cli", *args], env=env, capture_output=True, text=True
         )
         assert run.returncode == 0, run.stderr
+        said.append(run.stderr)
+    # the cold run said what it waited for, kernel by kernel; the warm one says nothing
+    assert "preparing the compiled planner (first run after install)" in said[0]
+    assert "compiled 1/" in said[0] and "trajectory._constraints" in said[0]
+    assert "preparing" not in said[2] and "compiled" not in said[2]
     indexes = sorted(cache.rglob("*.nbi"))
     assert len(indexes) >= 15, indexes  # the job's kernels were cached there
     several = {}

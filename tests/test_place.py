@@ -286,3 +286,29 @@ def test_stream_and_hil_take_the_fixture(paper, tmp_path):
         args = build_parser().parse_args([command, str(prog)])
         with pytest.raises(Refused):
             checked_job(str(prog), *job_of(args))
+
+
+def test_a_negative_value_reads_with_or_without_equals(paper, capsys, tmp_path):
+    """``--fixture -70,0,0`` is ``--fixture=-70,0,0``, byte for byte, as is any option
+    whose value starts with a minus (the ranges of place, a pose's numbers)."""
+    from postproc.cli.main import build_parser
+
+    prog = tmp_path / "tilt.ngc"
+    prog.write_text(TILT)
+    outs = []
+    for words in (["--fixture", "-70,-31,0"], ["--fixture=-70,-31,0"]):
+        out = tmp_path / f"{len(words)}.csv"
+        code, _, err = cli(capsys, "post", str(prog), *words, "-o", str(out))
+        assert code in (0, 1), err
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1] and len(outs[0]) > 1000
+    parse = build_parser().parse_args
+    for command in ("post", "stream", "hil"):
+        args = parse([command, "--fixture", "-.5,-1,-2", str(prog)])
+        assert (args.fixture, args.program) == ("-.5,-1,-2", str(prog))
+    args = parse(["place", str(prog), "--x-range", "-50,-10", "--c-range", "-15,15"])
+    assert (args.x_range, args.c_range) == ("-50,-10", "-15,15")
+    args = parse(["ik", "--pose", "-1", "2", "-3.5", "0", "-.5", "0"])
+    assert args.pose == [-1, 2, -3.5, 0, -0.5, 0]
+    with pytest.raises(SystemExit):  # a mistyped option is still refused as one
+        parse(["post", str(prog), "--offset", "-70,0,0"])

@@ -96,8 +96,9 @@ def _settings(tmp_path: Path, **kw) -> Settings:
     return s
 
 
-def test_a_long_dwell_is_refused_at_submission(tmp_path):
-    app = create_app(_settings(tmp_path, max_duration_s=3600.0), start_workers=False)
+def test_the_caps_when_set_refuse_at_submission(tmp_path):
+    settings = _settings(tmp_path, max_duration_s=3600.0, max_samples=20_000_000)
+    app = create_app(settings, start_workers=False)
     with TestClient(app) as c:
         r = c.post(
             "/api/v1/jobs?machine=paper",
@@ -125,7 +126,7 @@ def _claimed(store: Store, settings: Settings, text: str, **options):
     return claimed
 
 
-def test_caps_and_the_disk_reserve_stop_a_running_job_cleanly(tmp_path):
+def test_caps_and_the_disk_reserve_stop_a_running_job_cleanly(tmp_path, monkeypatch):
     m = machine_mod.load("paper")
     prog = "G21 G90 G94\n" + "".join(f"G1 X{10 * (k % 2)} F3000\n" for k in range(20)) + "M2\n"
     start = (0.0, 0.0, 50.0, 0.0, 0.0, 0.0)
@@ -137,19 +138,79 @@ def test_caps_and_the_disk_reserve_stop_a_running_job_cleanly(tmp_path):
     row = _claimed(store, settings, prog)
     assert runner.run_job(settings, row.id, "w", row.attempts) == "failed"
     err = store.get(row.id).error
-    assert err["status"] == 422 and "caps" in err["detail"] and "line" in err["detail"]
+    assert err["status"] == 422 and "samples cap at line" in err["detail"]
     assert not (settings.results / row.id / str(row.attempts)).exists()
-    # the disk reserve
-    settings = _settings(tmp_path, min_free_bytes=1 << 62)
+    # the disk reserve, reached while the job runs (the disk filled from elsewhere)
+    free = iter([1 << 40])  # at the start: room; then under the reserve
+    monkeypatch.setattr(runner, "disk_free", lambda s: next(free, 1 << 20))
+    settings = _settings(tmp_path)
     row = _claimed(store, settings, "G1 X1 F600\nM2\n")
     assert runner.run_job(settings, row.id, "w", row.attempts) == "failed"
-    assert "Disk reserve" in store.get(row.id).error["title"]
+    err = store.get(row.id).error
+    assert "Disk reserve" in err["title"] and err["status"] == 507
+    assert not (settings.results / row.id / str(row.attempts)).exists()
+    monkeypatch.undo()
+    settings = _settings(tmp_path, min_free_bytes=1 << 62)
     app = create_app(settings, start_workers=False)
     with TestClient(app) as c:
         r = c.post(
             "/api/v1/jobs?machine=paper", content=b"G1 X1\n", headers={"Content-Type": "text/plain"}
         )
         assert r.status_code == 507 and r.headers["content-type"] == "application/problem+json"
+
+
+TEN_HOURS = (
+    "G21 G90 G94\n" + "".join(f"G1 X{10 * (k % 2)} Y{k % 3} F1\n" for k in range(64)) + "M2\n"
+)
+"""A 3-axis program of over 10 h of motion: 63 moves of 10 mm or more at 1 mm/min."""
+
+
+def test_default_caps_accept_ten_hours_that_fit_the_disk(tmp_path):
+    settings = _settings(tmp_path)
+    assert settings.max_duration_s is None and settings.max_samples is None
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, TEN_HOURS, rate=250.0)
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "succeeded"
+    legs = np.load(settings.results / row.id / str(row.attempts) / "legs.npy", mmap_mode="r")
+    assert legs["t"][-1] > 10 * 3600 and len(legs) == pytest.approx(legs["t"][-1] * 250, abs=2)
+
+
+def test_results_that_would_not_fit_the_disk_are_refused_with_the_numbers(tmp_path, monkeypatch):
+    from service.routers import jobs
+
+    free = 3 << 30  # 3 GiB free, 1 GiB of it the reserve
+    monkeypatch.setattr(jobs, "disk_free", lambda s: free)
+    monkeypatch.setattr(runner, "disk_free", lambda s: free)
+    settings = _settings(tmp_path)
+    m = machine_mod.load("paper")
+    home = (0.0, 0.0, 50.0, 0.0, 0.0, 0.0)
+    bound = duration_bound(m, parse_text(TEN_HOURS, position=home), home)
+    need = bound.total * 250 * runner.SAMPLE_BYTES  # the lower bound's samples, in bytes
+    assert need < free - settings.min_free_bytes < 2 * need  # fits at 250 Hz, not at 500
+    with TestClient(create_app(settings, start_workers=False)) as c:
+        url = "/api/v1/jobs?machine=paper&rate={}"
+        headers = {"Content-Type": "text/plain"}
+        assert c.post(url.format(250), content=TEN_HOURS, headers=headers).status_code == 202
+        r = c.post(url.format(500), content=TEN_HOURS, headers=headers)
+        assert r.status_code == 507, r.text
+        detail = r.json()["detail"]
+        assert f"{2 << 30:,} bytes free beyond the {1 << 30:,}" in detail
+        assert f"{runner.SAMPLE_BYTES} bytes a sample" in detail
+        shown = int(detail.split(" needs at least ")[1].split(" bytes")[0].replace(",", ""))
+        assert shown == pytest.approx(2 * need, rel=1e-6)
+        # a dwell longer than the disk holds is still refused, whatever the duration cap
+        r = c.post("/api/v1/jobs?machine=paper", content=b"G4 P100000\nM2\n", headers=headers)
+        assert r.status_code == 507 and "needs at least" in r.json()["detail"]
+    # and a job whose bound fitted stops where planning shows the rest will not
+    (tmp_path / "run").mkdir()
+    settings = _settings(tmp_path / "run")
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, TEN_HOURS, rate=500.0)
+    space = iter([1 << 40])  # room at the start only
+    monkeypatch.setattr(runner, "disk_free", lambda s: next(space, free))
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "failed"
+    err = store.get(row.id).error
+    assert err["status"] == 507 and "the rest of the program after line" in err["detail"]
 
 
 def test_uploads_without_length_are_cut_at_the_cap(server, tmp_path):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 
 # The kernels here multiply many small matrices; BLAS threads only contend with the
@@ -20,11 +21,26 @@ from importlib.metadata import entry_points
 
 from .. import __version__
 from ..errors import InputError, Refused
+from ..runtime.compiling import done_compiling, report_compiling
+
+_NEGATIVE = re.compile(r"-\.?\d")
+"""A word that starts as a negative number does (``-70,0,0``, ``-.5,1``, ``-1e3``)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, except that a word starting as a negative number is a value, never an
+    option: ``--fixture -70,0,0`` reads as ``--fixture=-70,0,0`` (argparse alone takes
+    only a bare negative number so, and no option here is spelled like one)."""
+
+    def _parse_optional(self, arg_string: str):  # type: ignore[override]
+        if _NEGATIVE.match(arg_string):
+            return None
+        return super()._parse_optional(arg_string)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every installed package's subcommands."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="hexapod",
         description="G-code to hexapod machining bed post-processor.",
     )
@@ -38,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; bad input exits 2 with ``FILE:LINE:COL: error: MESSAGE``."""
     args = build_parser().parse_args(argv)
+    report_compiling()
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
@@ -55,3 +72,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
             return 130
         raise
+    finally:
+        done_compiling()

@@ -78,6 +78,12 @@ def _dtype(columns: Sequence[str]) -> np.dtype:
     return np.dtype([("t", "<f8"), ("line", "<i8")] + [(c, "<f8") for c in columns])
 
 
+def npy_row_bytes(columns: Sequence[str]) -> int:
+    """Bytes one sample takes in an ``.npy`` of these columns (what a job's disk use is
+    counted in)."""
+    return _dtype(columns).itemsize
+
+
 def _npy_header(descr: object, shape: tuple[int, ...]) -> bytes:
     """A version 1.0 .npy header whose size does not depend on the row count.
 

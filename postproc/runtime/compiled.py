@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from numba import njit
@@ -55,8 +56,26 @@ def compiled(*, cached: bool = True, **options: Any) -> Callable[[Callable], Cal
         if not cached:
             return njit(**options)(fn)
         try:
-            return njit(cache=True, **options)(fn)
+            kernel = njit(cache=True, **options)(fn)
         except RuntimeError:  # numba: "cannot cache function ...: no locator available"
             return njit(**options)(fn)
+        if options.get("inline") != "always":  # (inlined helpers compile inside callers)
+            KERNELS.append(kernel)
+        return kernel
 
     return wrap
+
+
+KERNELS: list[Any] = []
+"""The cached kernels of every module imported so far (the helpers callers specialise
+are compiled inside them)."""
+
+
+def uncompiled() -> list[Any]:
+    """The kernels whose cache holds nothing yet: what a first run compiles."""
+    return [k for k in KERNELS if not _index(k).exists()]
+
+
+def _index(kernel: Any) -> Path:
+    """Where numba keeps a kernel's cache index."""
+    return Path(kernel._cache._cache_file._index_path)

@@ -442,9 +442,9 @@ def _validate(
             p.extra["file"] = name
             raise p from None
         try:
-            check_caps(settings, m, bound, options.rate)
+            check_caps(settings, m, bound, options.rate, disk_free(settings))
         except CapExceeded as exc:
-            raise Problem(422, exc.problem["detail"], exc.problem["title"]) from None
+            raise Problem(exc.status, exc.problem["detail"], exc.problem["title"]) from None
     return lines, size
 
 

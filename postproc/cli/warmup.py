@@ -1,0 +1,81 @@
+"""``hexapod warmup``: compile every kernel once, so that no later command waits for it.
+
+Each package contributes what warms its own kernels through the ``hexapod.warmup``
+entry-point group (see pyproject.toml), as it contributes its subcommands; they run
+side by side, a process each, so a machine with idle cores compiles in parallel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import multiprocessing
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from importlib.metadata import entry_points
+from pathlib import Path
+
+import numpy as np
+
+
+def register_warmup(sub: argparse._SubParsersAction) -> None:
+    """Adds ``hexapod warmup``."""
+    p = sub.add_parser(
+        "warmup",
+        help="compile every kernel once (after an install, in a Dockerfile's build step)",
+        description="Compile the kernels every command uses and keep them in numba's cache "
+        "(beside the package, or in the user's cache folder where the package is read-only), "
+        "so the first real job starts at once. A command that finds them missing compiles "
+        "them itself, and says so.",
+    )
+    p.set_defaults(func=run_warmup)
+
+
+def run_warmup(args: argparse.Namespace) -> int:
+    """Run each package's warm-up in its own process; say what each took."""
+    from ..runtime.compiled import uncompiled
+
+    targets = sorted(entry_points(group="hexapod.warmup"), key=lambda e: e.name)
+    t0 = time.perf_counter()
+    spawn = multiprocessing.get_context("spawn")  # fresh processes: nothing inherited
+    with ProcessPoolExecutor(max(1, min(len(targets), os.cpu_count() or 1)), spawn) as pool:
+        runs = [(ep.name, pool.submit(_warm, ep.value)) for ep in targets]
+        for name, run in runs:
+            print(f"warmed {name} in {run.result():.1f} s", file=sys.stderr)
+    left = len(uncompiled())
+    print(
+        f"kernels ready in {time.perf_counter() - t0:.1f} s"
+        + (f" ({left} not used by any warm-up)" if left else ""),
+        file=sys.stderr,
+    )
+    return 0
+
+
+def _warm(target: str) -> float:
+    """Import and call ``module:function``; the seconds it took."""
+    module, _, name = target.partition(":")
+    t = time.perf_counter()
+    fn = getattr(__import__(module, fromlist=[name]), name)
+    fn()
+    return time.perf_counter() - t
+
+
+def warm_post() -> None:
+    """The main job's kernels: the demo program posted, with its worker processes (so
+    they compile side by side), every output the post can write."""
+    from .. import machine as machine_mod
+    from ..machine.kinematics import leg_distances
+    from ..machine.rotation import rpy_from_matrix
+    from .main import main
+
+    with tempfile.TemporaryDirectory() as tmp, open(os.devnull, "w") as null:
+        out = Path(tmp)
+        with contextlib.redirect_stdout(null):
+            main(["post", "--jobs", "2", "-o", str(out / "l.npy"), "--poses", str(out / "p.npy")])
+            main(["ik", "--pose", "0", "0", "50", "1", "-2", "3"])
+            main(["fk", "--legs", *["450"] * 6])
+    rpy_from_matrix(np.eye(3))  # what the simulator's and the tests' poses go through
+    leg_distances(machine_mod.load("paper"), np.zeros((1, 6)))

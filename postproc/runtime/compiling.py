@@ -1,0 +1,96 @@
+"""What a first run waits for, said on stderr: numba compiling the kernels, one by one.
+
+A fresh install has no compiled code yet, so the first command that plans a job
+compiles its kernels (tens of seconds) before the job's first figure; a warm run
+loads them from the cache in milliseconds and says nothing. numba announces each
+compilation (its ``numba:compile`` event, never fired for a load from the cache),
+and the reporter here turns those of the cached kernels into a progress line:
+a bar redrawn in place on a terminal, a line per kernel elsewhere (logs, CI).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Any, TextIO
+
+from numba.core import event
+
+from .compiled import KERNELS, uncompiled
+
+BANNER = "preparing the compiled planner (first run after install)"
+WIDTH = 24
+
+
+class _Reporter(event.Listener):
+    """Counts the cached kernels compiled in this process and draws the progress."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.pid = os.getpid()
+        self.total = 0
+        self.done = 0
+        self.started: dict[int, float] = {}
+        self.open_line = False
+
+    def on_start(self, ev: Any) -> None:
+        kernel = ev.data["dispatcher"]
+        if not any(kernel is k for k in KERNELS):
+            return
+        if self.total == 0:  # the first: how many this run may still have to compile
+            self.total = max(len(uncompiled()), 1)
+            self._say(f"{BANNER}: compiling up to {self.total} kernels, once\n")
+        self.started[id(kernel)] = time.perf_counter()
+
+    def on_end(self, ev: Any) -> None:
+        kernel = ev.data["dispatcher"]
+        began = self.started.pop(id(kernel), None)
+        if began is None:
+            return
+        self.done += 1
+        self.total = max(self.total, self.done)
+        module = (kernel.py_func.__module__ or "").rsplit(".", 1)[-1]
+        name = f"{module}.{kernel.py_func.__name__}" if module else kernel.py_func.__name__
+        took = time.perf_counter() - began
+        if os.getpid() != self.pid:  # a worker process forked from the command's
+            self._say(f"  compiled {name} ({took:.1f} s, in a worker process)\n")
+        elif self.stream.isatty():
+            filled = WIDTH * self.done // self.total
+            bar = "#" * filled + "." * (WIDTH - filled)
+            self._say(f"\r  [{bar}] {self.done}/{self.total} {name} ({took:.1f} s)\033[K")
+            self.open_line = self.done < self.total
+            if not self.open_line:
+                self._say("\n")
+        else:
+            self._say(f"  compiled {self.done}/{self.total}: {name} ({took:.1f} s)\n")
+
+    def _say(self, text: str) -> None:
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError):  # stderr closed (a reader went away): say nothing
+            pass
+
+    def close(self) -> None:
+        """End a bar left open (a run that needed fewer kernels than it might have)."""
+        if self.open_line:
+            self._say("\n")
+            self.open_line = False
+
+
+_reporter: _Reporter | None = None
+
+
+def report_compiling(stream: TextIO | None = None) -> None:
+    """Say on ``stream`` (stderr) each kernel this process compiles; once per process."""
+    global _reporter
+    if _reporter is None:
+        _reporter = _Reporter(stream or sys.stderr)
+        event.register("numba:compile", _reporter)
+
+
+def done_compiling() -> None:
+    """Close the progress line, if one is open (at the end of a command)."""
+    if _reporter is not None:
+        _reporter.close()
