@@ -123,12 +123,10 @@ class CapExceeded(Exception):
         self.problem = {"type": "about:blank", "title": title, "status": status, "detail": detail}
 
 
-def check_caps(
-    settings: Settings, machine, bound: DurationBound, rate_hz: float | None, free: int
-) -> None:
+def check_caps(settings: Settings, bound: DurationBound, cycle: float, free: int) -> None:
     """Raise :class:`CapExceeded` if the duration's lower bound is already over a cap, or
-    its samples would not fit the ``free`` bytes beyond the disk reserve."""
-    cycle = 1.0 / rate_hz if rate_hz else machine.cycle_s
+    its samples (one each ``cycle`` s, a job's ``dt``) would not fit the ``free`` bytes
+    beyond the disk reserve."""
     if settings.max_duration_s is not None and bound.total > settings.max_duration_s:
         raise CapExceeded(
             f"the program runs at least {bound.total:.0f} s, over the "
@@ -195,8 +193,7 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
         program = settings.programs / f"{job_id}.ngc"
         probe = Job(program, m, options, source=row.program_name)
         bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)
-        cycle = 1.0 / options.rate_hz if options.rate_hz else m.cycle_s
-        check_caps(settings, m, bound, options.rate_hz, disk_free(settings))
+        check_caps(settings, bound, probe.dt, disk_free(settings))
 
         at = {"line": -1, "since": 0.0}  # the line last reported and the time it first was
 
@@ -233,7 +230,7 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
                     "Disk reserve reached",
                     507,
                 )
-            rest = bound.remaining(line) / cycle * SAMPLE_BYTES  # at least this much more
+            rest = bound.remaining(line) / probe.dt * SAMPLE_BYTES  # at least this much more
             check_room(settings, rest, free, f"the rest of the program after line {line}")
             for sink, name in sinks:
                 sink.write(frame.t, frame.line, getattr(frame, name))

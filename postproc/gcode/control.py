@@ -90,6 +90,11 @@ class Flow:
         """0 in the main program, 1 in a subroutine it called, and so on."""
         return len(self.frames) - 1
 
+    def skip_to(self, name: str, line: int) -> None:
+        """Skip the lines up to label ``name``'s next O-word, from ``line`` on."""
+        self.skipping = name
+        self.skip_start = line
+
     def scoped(self, kind: str, label: str) -> str:
         """The full name of a label: global ones as written, local ones prefixed with the
         subroutine they are in (or being defined), as LinuxCNC names them."""
@@ -145,8 +150,7 @@ class Flow:
         if self.call_level:
             return None
         self._record(name, "sub", here)
-        self.skipping = name
-        self.skip_start = here[1].line
+        self.skip_to(name, here[1].line)
         self.defining = True
         self.sub_name = name
         return None
@@ -204,9 +208,8 @@ class Flow:
         label = self.labels.get(name)
         if label is not None:
             return Jump(label.source, label.mark)
-        self.skipping = name
+        self.skip_to(name, here[1].line)
         self.skipping_to_sub = name
-        self.skip_start = here[1].line
         return Jump(here[0], None, open=name)
 
     def m98_repeats(self, count: int) -> bool:
@@ -250,8 +253,7 @@ class Flow:
         if label.repeat > 0:
             label.repeat -= 1
         else:
-            self.skipping = name
-            self.skip_start = here[1].line
+            self.skip_to(name, here[1].line)
             label.repeat = -1
         return None
 
@@ -260,8 +262,7 @@ class Flow:
         self.skipping = None
         if label.kind == "while":
             if not value:
-                self.skipping = name
-                self.skip_start = here[1].line
+                self.skip_to(name, here[1].line)
             return None
         if value and not self.doing_break:
             return Jump(label.source, label.mark)
@@ -281,8 +282,7 @@ class Flow:
             self.skipping = None
             self.executed_if = True
         else:
-            self.skipping = name
-            self.skip_start = here[1].line
+            self.skip_to(name, here[1].line)
             self.executed_if = False
         return None
 
@@ -302,8 +302,7 @@ class Flow:
         if self.skipping is not None and self.skipping != name:
             return None
         if self.executed_if:
-            self.skipping = name
-            self.skip_start = here[1].line
+            self.skip_to(name, here[1].line)
             return None
         if value:
             self.skipping = None
@@ -313,8 +312,7 @@ class Flow:
     def _else(self, name, value, here, after) -> Jump | None:
         self._matching(name, "else", ("if",))
         if self.executed_if:
-            self.skipping = name
-            self.skip_start = here[1].line
+            self.skip_to(name, here[1].line)
             return None
         if self.skipping == name:
             self.executed_if = True
@@ -329,8 +327,7 @@ class Flow:
 
     def _break(self, name, value, here, after) -> Jump | None:
         self._matching(name, "break", ("while", "do"))
-        self.skipping = name
-        self.skip_start = here[1].line
+        self.skip_to(name, here[1].line)
         self.doing_break = True
         return None
 
@@ -338,8 +335,7 @@ class Flow:
         self._matching(name, "continue", ("while", "do"))
         if self.skipping == name:
             return None
-        self.skipping = name
-        self.skip_start = here[1].line
+        self.skip_to(name, here[1].line)
         self.doing_continue = True
         return None
 

@@ -180,11 +180,6 @@ class Parameters:
         if saved:
             self.values[FIRST_ARGUMENT : FIRST_ARGUMENT + ARGUMENTS] = saved
 
-    @property
-    def call_level(self) -> int:
-        """How many calls deep the program is (0: the main program)."""
-        return len(self.frames) - 1
-
 
 def _ini_key(name: str) -> str:
     """``_ini[vars]x`` as INI parameters are looked up: ``_ini[VARS]X``."""

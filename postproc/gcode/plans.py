@@ -173,8 +173,7 @@ def _oword(it: Interpreter, stmt: Statement) -> Plan | None:
             if got is None:
                 return None
             if not got[1]:
-                flow.skipping = got[0]
-                flow.skip_start = it.line_no
+                flow.skip_to(got[0], it.line_no)
             return True
 
         return while_
@@ -197,8 +196,7 @@ def _oword(it: Interpreter, stmt: Statement) -> Plan | None:
                 return None
             flow.executed_if = bool(got[1])
             if not got[1]:
-                flow.skipping = got[0]
-                flow.skip_start = it.line_no
+                flow.skip_to(got[0], it.line_no)
             return True
 
         return if_
@@ -211,8 +209,7 @@ def _oword(it: Interpreter, stmt: Statement) -> Plan | None:
             if here_label(name, "if") is None:
                 return None
             if flow.executed_if:
-                flow.skipping = name
-                flow.skip_start = it.line_no
+                flow.skip_to(name, it.line_no)
             return True
 
         return else_

@@ -442,7 +442,7 @@ def _validate(
             p.extra["file"] = name
             raise p from None
         try:
-            check_caps(settings, m, bound, options.rate, disk_free(settings))
+            check_caps(settings, bound, probe.dt, disk_free(settings))
         except CapExceeded as exc:
             raise Problem(exc.status, exc.problem["detail"], exc.problem["title"]) from None
     return lines, size
