@@ -6,6 +6,10 @@ so that decimal codes compare exactly.
 
 from __future__ import annotations
 
+PLANE_AXES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
+"""(a, b, normal) axis indices of G17 XY, G18 ZX, G19 YZ."""
+PLANE_NAME = {170: "XY", 180: "ZX", 190: "YZ"}
+
 
 def g_name(code: int) -> str:
     """``G61.1`` for 611, ``G1`` for 10."""

@@ -22,7 +22,7 @@ import math
 from typing import TYPE_CHECKING
 
 from ..canon import EXACT_PATH, Dwell, Event, Feed, Move, Rapid
-from .codes import PECK_CLEARANCE, g_name
+from .codes import PECK_CLEARANCE, PLANE_AXES, g_name
 from .errors import GCodeWarning
 
 if TYPE_CHECKING:
@@ -33,8 +33,6 @@ _PLANE = {170: "xy", 180: "xz", 190: "yz"}
 
 def run(it: Interpreter, block: Block, motion: int) -> None:
     """Expand one block of canned-cycle motion ``motion`` (G73 ... G89)."""
-    from .interpreter import PLANE_AXES
-
     w = block.words
     if it.inverse_time:
         raise it.error(block, "Cannot use inverse time feed with canned cycles", "G")

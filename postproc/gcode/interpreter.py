@@ -38,6 +38,8 @@ from .codes import (
     G_REFUSED,
     M_GROUP,
     MOTION_ARC,
+    PLANE_AXES,
+    PLANE_NAME,
     PROBES,
     SPLINES,
     UNITS_PER_INCH,
@@ -60,9 +62,6 @@ from .tools import Tool, ToolTable
 
 AXES = "XYZABC"
 _LETTERS = "xyzabc"
-PLANE_AXES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
-"""(a, b, normal) axis indices of G17 XY, G18 ZX, G19 YZ."""
-PLANE_NAME = {170: "XY", 180: "ZX", 190: "YZ"}
 _OFFSET_LETTERS = "ijk"
 _STOP_EVENTS = {0: "program_stop", 1: "optional_stop", 60: "pallet_change"}
 _FAST_WORDS = frozenset("xyzabcf")
