@@ -2,16 +2,22 @@
 
 Run: python benchmarks/service.py [--jobs 100] [--workers N]
 Starts `hexapod serve` on 127.0.0.1 (ephemeral port, fresh data folder), fires
-the submissions at once from 100 client tasks, and prints the accepted count,
-the p50/p99 accept latency and the jobs completed per second, beside the p99 of
-as many concurrent GET /healthz, sent before the submissions (idle) and after them
-(while the jobs run).
+the submissions at once, each on its own connection as 100 separate clients would,
+and prints the accepted count, the p50/p99 accept latency and the jobs completed per
+second, beside the p99 of as many concurrent GET /healthz sent the same way, before
+the submissions (idle) and after them (while the jobs run).
+
+The load comes from a bare asyncio HTTP/1.1 client, not httpx: on this two-core
+machine httpx's own work per request was larger than the server's (100 concurrent
+GET /healthz on reused connections took p99 1.6 s through httpx, 40 ms through a
+bare socket), so through it the figures measured the client, not the service.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import socket
 import subprocess
 import sys
@@ -30,34 +36,46 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+async def request(port: int, head: str, body: bytes = b"") -> tuple[int, bytes, float]:
+    """One request on a connection of its own: (status, body, seconds)."""
+    t = time.perf_counter()
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    writer.write(
+        f"{head}\r\nHost: 127.0.0.1\r\nContent-Length: {len(body)}\r\n"
+        "Connection: close\r\n\r\n".encode()
+        + body
+    )
+    await writer.drain()
+    answer = await reader.read()
+    writer.close()
+    status_line, _, rest = answer.partition(b"\r\n")
+    return int(status_line.split()[1]), rest.partition(b"\r\n\r\n")[2], time.perf_counter() - t
+
+
 async def run(url: str, n: int) -> None:
-    async with httpx.AsyncClient(
-        base_url=url, timeout=120, limits=httpx.Limits(max_connections=n)
-    ) as c:
+    port = int(url.rsplit(":", 1)[1])
 
-        async def submit(k: int):
-            t = time.perf_counter()
-            r = await c.post(
-                f"/api/v1/jobs?machine=paper&name=b{k}.ngc",
-                content=PROGRAM,
-                headers={"Content-Type": "text/plain"},
-            )
-            return r, time.perf_counter() - t
+    async def submit(k: int):
+        return await request(
+            port,
+            f"POST /api/v1/jobs?machine=paper&name=b{k}.ngc HTTP/1.1\r\nContent-Type: text/plain",
+            PROGRAM,
+        )
 
-        async def health(_: int):
-            t = time.perf_counter()
-            r = await c.get("/healthz")
-            return r, time.perf_counter() - t
+    async def health(_: int):
+        return await request(port, "GET /healthz HTTP/1.1")
 
-        async def burst(call) -> tuple[list, list[float]]:
-            answers = await asyncio.gather(*(call(k) for k in range(n)))
-            return answers, sorted(dt for _, dt in answers)
+    async def burst(call) -> tuple[list, list[float]]:
+        answers = await asyncio.gather(*(call(k) for k in range(n)))
+        return answers, sorted(dt for _, _, dt in answers)
 
-        _, idle = await burst(health)
-        t0 = time.perf_counter()
-        answers, lat = await burst(submit)
-        accepted = [r.json()["id"] for r, _ in answers if r.status_code == 202]
-        _, busy = await burst(health)  # the same concurrency, while the jobs run
+    await burst(health)  # connections warmed, as in any later burst
+    _, idle = await burst(health)
+    t0 = time.perf_counter()
+    answers, lat = await burst(submit)
+    accepted = [json.loads(body)["id"] for status, body, _ in answers if status == 202]
+    _, busy = await burst(health)  # the same concurrency, while the jobs run
+    async with httpx.AsyncClient(base_url=url, timeout=120) as c:
         pending = set(accepted)
         while pending:
             listed = (await c.get("/api/v1/jobs", params={"limit": 500})).json()["items"]
@@ -65,7 +83,7 @@ async def run(url: str, n: int) -> None:
                 j["id"] for j in listed if j["status"] in ("succeeded", "limits_violated", "failed")
             }
             await asyncio.sleep(0.05)
-        elapsed = time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0
 
     def p(values: list[float], q: float) -> float:
         return values[min(len(values) - 1, int(q * len(values)))] * 1000

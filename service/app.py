@@ -17,7 +17,9 @@ from fastapi import FastAPI
 from postproc import __version__
 
 from . import pages, problems
+from .checking import Checker
 from .guards import Guards
+from .intake import Intake
 from .routers import health, jobs, machines, views
 from .runner import Dispatcher
 from .settings import Settings
@@ -34,9 +36,14 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         app.state.store = store
         dispatcher = Dispatcher(settings, store) if start_workers else None
         app.state.dispatcher = dispatcher
+        app.state.intake = Intake(store, dispatcher.wake.set if dispatcher else None)
+        app.state.checker = Checker(settings)
+        await app.state.checker.start()
         if dispatcher:
             dispatcher.start()
         yield
+        app.state.checker.close()
+        app.state.intake.close()
         if dispatcher:
             dispatcher.stop()
         store.dispose()

@@ -136,6 +136,13 @@ def register_serve(sub: argparse._SubParsersAction) -> None:
         help="serve a non-local address without an API key (not advised)",
     )
     p.add_argument("--max-upload", type=int, default=64 << 20, metavar="BYTES")
+    p.add_argument(
+        "--check-workers",
+        type=int,
+        metavar="N",
+        help="processes checking submitted programs while the request waits (default: one "
+        "per core, at most 2; 0: in the server process)",
+    )
     p.set_defaults(func=_serve)
 
 
@@ -153,10 +160,13 @@ def _serve(args: argparse.Namespace) -> int:
             "or --no-auth to run open",
             "--host",
         )
+    if args.check_workers is not None and args.check_workers < 0:
+        raise InputError("--check-workers must not be negative", "--check-workers")
     settings = dataclasses.replace(
         _settings(args, key),
         max_upload=args.max_upload,
         loopback_only=key is None and args.host in LOCAL_HOSTS,
+        **({} if args.check_workers is None else {"check_workers": args.check_workers}),
     )
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"

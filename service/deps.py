@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hmac
 import re
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
@@ -17,6 +16,8 @@ from fastapi import Path as PathParam
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from starlette.concurrency import run_in_threadpool
 
+from .checking import Checker
+from .intake import Intake
 from .problems import Problem
 from .runner import result_dir
 from .settings import Settings
@@ -26,24 +27,35 @@ JOB_ID = Annotated[str, PathParam(description="job id (32 hex digits)")]
 _JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 
-def settings_of(request: Request) -> Settings:
-    """The service's settings."""
+def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def store_of(request: Request) -> Store:
+async def settings_of(request: Request) -> Settings:
+    """The service's settings (``async``: FastAPI runs a plain ``def`` dependency in
+    its thread pool, a hop per request that a concurrent burst queues behind)."""
+    return _settings(request)
+
+
+async def store_of(request: Request) -> Store:
     """The job store (open while the app runs)."""
     return request.app.state.store
 
 
-def wake_of(request: Request) -> Callable[[], None]:
-    """Tells this server's dispatcher (if it runs one) that a job was queued."""
-    dispatcher = getattr(request.app.state, "dispatcher", None)
-    return dispatcher.wake.set if dispatcher is not None else (lambda: None)
+async def checker_of(request: Request) -> Checker:
+    """Where a submitted program is checked (a warmed process pool)."""
+    return request.app.state.checker
+
+
+async def intake_of(request: Request) -> Intake:
+    """Where a handler commits a new job's row (batched with the others arriving)."""
+    return request.app.state.intake
 
 
 SETTINGS = Annotated[Settings, Depends(settings_of)]
 STORE = Annotated[Store, Depends(store_of)]
+INTAKE = Annotated[Intake, Depends(intake_of)]
+CHECKER = Annotated[Checker, Depends(checker_of)]
 
 
 API_KEY = APIKeyHeader(name="X-Api-Key", auto_error=False, description="the server's API key")
@@ -57,7 +69,7 @@ async def authorized(
 ) -> None:
     """401 unless the request carries the server's API key (when it has one), as
     ``X-Api-Key`` or ``Authorization: Bearer``."""
-    key = settings_of(request).api_key
+    key = _settings(request).api_key
     if key is None:
         return
     given = key_header if key_header is not None else (bearer.credentials if bearer else None)

@@ -40,6 +40,10 @@ class Problem(Exception):
         self.title = title or TITLES.get(status, "Error")
         self.extra = extra
 
+    def __reduce__(self) -> tuple:
+        """Pickled whole (it crosses from a checking process to the server)."""
+        return (_problem, (self.status, self.detail, self.title, self.extra))
+
     def body(self, instance: str | None = None) -> dict[str, Any]:
         d: dict[str, Any] = {
             "type": "about:blank",
@@ -51,6 +55,10 @@ class Problem(Exception):
             d["instance"] = instance
         d.update(self.extra)
         return d
+
+
+def _problem(status: int, detail: str, title: str, extra: dict[str, Any]) -> Problem:
+    return Problem(status, detail, title, **extra)
 
 
 def from_input_error(exc: InputError, status: int = 400, title: str = "Invalid input") -> Problem:

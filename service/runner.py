@@ -10,6 +10,8 @@ when complete) and only then marks the job done.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import logging
 import os
@@ -39,18 +41,37 @@ from .store import Store
 log = logging.getLogger("hexapod.service")
 
 
+JOB_NICENESS = 5
+"""How far below the server job processes run (CFS gives a nice-5 task about a third
+of a nice-0 one's share of a contended core)."""
+
+
 class Cancelled(Exception):
     """The job was cancelled (or taken away) while it ran."""
 
 
-def resolve_machine(store: Store, name: str) -> machine_mod.Machine:
-    """A preset or a registered machine by name."""
-    if name in machine_mod.presets():
+PRESETS = frozenset(machine_mod.presets())
+
+
+@functools.lru_cache(maxsize=64)
+def machine_of(name: str, toml: str | None) -> machine_mod.Machine:
+    """A machine parsed once per text: a preset (``toml`` None) or a registered file.
+    Machines are immutable, and the kinematics caches key on the object, so every
+    request for the same machine file shares one."""
+    if toml is None:
         return machine_mod.load(name)
+    return machine_mod.from_toml(toml, f"machine:{name}")
+
+
+def resolve_machine(store: Store, name: str) -> machine_mod.Machine:
+    """A preset or a registered machine by name (the store read each time, so a
+    machine registered again is seen at once; its parsing only when its text changed)."""
+    if name in PRESETS:
+        return machine_of(name, None)
     row = store.machine(name)
     if row is None:
         raise InputError(f"unknown machine {name!r}", "machine", field="machine")
-    return machine_mod.from_toml(row.toml, f"machine:{name}")
+    return machine_of(name, row.toml)
 
 
 def options_of(settings: Settings, opts: dict) -> Options:
@@ -281,10 +302,12 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
             sink.abort()
 
 
-def _child_init() -> None:
-    """Pool processes die with their parent (Linux), so a killed server leaves no orphans;
-    one BLAS thread each, since the pool already runs a job per core; a process that
-    crashes (a signal, not an exception) leaves every thread's stack in the server log."""
+def child_init(nice: bool = True) -> None:
+    """Set up a pool process: it dies with its parent (Linux), so a killed server leaves
+    no orphans; one BLAS thread, since the pool already runs one task per core; a crash
+    (a signal, not an exception) leaves every thread's stack in the server log; and a
+    job process (``nice``) runs below the server, so a burst of submissions and the API
+    stay answered while jobs fill the cores."""
     import faulthandler
 
     from threadpoolctl import threadpool_limits
@@ -298,6 +321,9 @@ def _child_init() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
+    if nice:
+        with contextlib.suppress(OSError):
+            os.nice(JOB_NICENESS)
     logging.basicConfig(level=logging.INFO)
 
 
@@ -347,7 +373,7 @@ class Dispatcher:
         return ProcessPoolExecutor(
             max_workers=self.settings.workers,
             mp_context=mp.get_context("spawn"),
-            initializer=_child_init,
+            initializer=child_init,
         )
 
     def _loop(self) -> None:

@@ -27,6 +27,8 @@ class Settings:
     db_url: str | None = None
     max_upload: int = 64 << 20
     workers: int = field(default_factory=lambda: max(1, os.cpu_count() or 1))
+    check_workers: int = field(default_factory=lambda: min(2, max(1, os.cpu_count() or 1)))
+    """Processes that check submitted programs (0: the server's own thread pool)."""
     lease_s: float = 15.0
     api_key: str | None = None
     sync_validate_bytes: int = 1 << 20

@@ -30,6 +30,7 @@ from sqlalchemy import (
     create_engine,
     event,
     func,
+    insert,
     select,
     text,
     update,
@@ -107,18 +108,33 @@ class Store:
     # -- jobs -------------------------------------------------------------------
 
     def create_job(self, **fields: Any) -> JobRow:
-        row = JobRow(
-            id=fields.pop("id", None) or uuid.uuid4().hex,
-            status="queued",
-            created_at=now(),
-            attempts=0,
-            progress=0.0,
-            cancel=0,
-            **fields,
-        )
-        with self.session() as s:
-            s.add(row)
-        return row
+        """A new queued job, committed."""
+        return self.create_jobs([fields])[0]
+
+    def create_jobs(self, batch: list[dict[str, Any]]) -> list[JobRow]:
+        """New queued jobs, in one transaction: one commit (one wait for the disk)
+        however many, for a burst of submissions (see ``service/intake.py``)."""
+        values = [
+            {
+                "id": f.get("id") or uuid.uuid4().hex,
+                "status": "queued",
+                "created_at": now(),
+                "attempts": 0,
+                "progress": 0.0,
+                "cancel": 0,
+                "started_at": None,
+                "finished_at": None,
+                "heartbeat_at": None,
+                "worker": None,
+                "error": None,
+                "report": None,
+                **{k: v for k, v in f.items() if k != "id"},
+            }
+            for f in batch
+        ]
+        with self.engine.begin() as c:
+            c.execute(insert(JobRow), values)
+        return [JobRow(**v) for v in values]
 
     def get(self, job_id: str) -> JobRow | None:
         with self.sessions() as s:

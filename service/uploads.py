@@ -3,12 +3,13 @@ disk, whether the client sends Content-Length or not (chunked).
 
 A multipart body is parsed as it arrives (python-multipart's push parser): the
 file part goes straight to its file, counted, and the request is answered 413 the
-moment it passes the cap; form fields are small strings, each at most once.
+moment it passes the cap; form fields are small strings, each at most once. Files
+are written but not synced: the event loop never waits for the disk, and a file that
+is kept is synced by whoever keeps it.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import AsyncIterator
 from pathlib import Path
 
@@ -21,7 +22,8 @@ FIELD_CAP = 4096
 
 
 async def stream_to(chunks: AsyncIterator[bytes], path: Path, cap: int) -> int:
-    """Write the chunks to ``path`` (synced); 413 as soon as they pass ``cap`` bytes."""
+    """Write the chunks to ``path``; 413 as soon as they pass ``cap`` bytes. Not synced
+    here: the event loop must not wait for the disk (whoever keeps the file syncs it)."""
     size = 0
     with open(path, "wb") as f:
         async for chunk in chunks:
@@ -29,8 +31,6 @@ async def stream_to(chunks: AsyncIterator[bytes], path: Path, cap: int) -> int:
             if size > cap:
                 raise Problem(413, f"program over the {cap}-byte limit")
             f.write(chunk)
-        f.flush()
-        os.fsync(f.fileno())
     return size
 
 
@@ -130,8 +130,6 @@ class _Parts:
 
     def finish(self) -> None:
         if self.file is not None and not self.file.closed:
-            self.file.flush()
-            os.fsync(self.file.fileno())
             self.file.close()
 
 

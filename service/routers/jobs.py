@@ -8,13 +8,11 @@ dispatcher started with the app runs them (docs/service.md).
 from __future__ import annotations
 
 import asyncio
-import os
 import re
 import shutil
 import uuid
-from collections.abc import AsyncIterator, Callable, Sequence
+from collections.abc import AsyncIterator, Sequence
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response
@@ -23,17 +21,14 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BeforeValidator
 from starlette.concurrency import run_in_threadpool
 
-from postproc import machine as machine_mod
-from postproc.errors import InputError
-from postproc.motion.estimate import duration_bound
 from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS
-from postproc.pipeline import Job
 
 from .. import uploads
-from ..deps import JOB_ID, ROW, SETTINGS, STORE, authorized, result_file, wake_of
+from ..checking import EXAMPLE
+from ..deps import CHECKER, INTAKE, JOB_ID, ROW, SETTINGS, STORE, authorized, result_file
 from ..formats import FORMAT, FORMATS, negotiate, stream_responses, table
-from ..problems import Problem, from_input_error
-from ..runner import CapExceeded, check_caps, disk_free, options_of, resolve_machine
+from ..problems import Problem
+from ..runner import PRESETS, disk_free
 from ..schemas import (
     TERMINAL,
     JobList,
@@ -49,7 +44,6 @@ from ..store import JobRow, aware
 
 router = APIRouter(prefix="/api/v1/jobs", tags=["jobs"], dependencies=[Depends(authorized)])
 EXTENSIONS = (".nc", ".ngc", ".tap", ".gcode")
-WAKE = Annotated[Callable[[], None], Depends(wake_of)]
 
 
 def _iso_only(v: Any) -> Any:
@@ -81,8 +75,6 @@ def _field_schemas() -> dict[str, dict[str, Any]]:
 
 FIELDS = _field_schemas()
 FIELDS["machine"]["example"] = "paper"
-EXAMPLE = "G21 G90 G94\nG1 X10 Y5 F600\nG2 X20 Y5 I5 J0\nM2\n"
-"""A valid program: the documented example, which API fuzzers submit as a real job."""
 LOCATION = {"Location": {"schema": {"type": "string"}, "description": "the job's URL"}}
 JOB_LINKS = {
     name: {"operationId": op, "parameters": {"job_id": "$response.body#/id"}}
@@ -182,12 +174,18 @@ def _json(row: JobRow, status: int, **headers: str) -> JSONResponse:
         },
     },
 )
-async def submit(request: Request, settings: SETTINGS, store: STORE, wake: WAKE) -> JSONResponse:
+async def submit(
+    request: Request,
+    settings: SETTINGS,
+    store: STORE,
+    checker: CHECKER,
+    intake: INTAKE,
+) -> JSONResponse:
     """Submit a G-code program (.nc .ngc .tap .gcode) for a machine; 202 with the job."""
     declared = request.headers.get("content-length")
     if declared and declared.isdigit() and int(declared) > settings.max_upload + (1 << 16):
         raise Problem(413, f"program over the {settings.max_upload}-byte limit")
-    free = await run_in_threadpool(disk_free, settings)
+    free = disk_free(settings)  # one statvfs: not worth a hop to the thread pool
     if free < settings.min_free_bytes:
         raise Problem(
             507,
@@ -224,17 +222,18 @@ async def submit(request: Request, settings: SETTINGS, store: STORE, wake: WAKE)
                 f"max_blocks: at most the server's cap, {settings.max_blocks:,}",
                 field="max_blocks",
             )
-        try:
-            m = await run_in_threadpool(resolve_machine, store, machine)
-        except InputError as exc:
-            raise Problem(422, f"machine: {exc.message}", field="machine") from None
-        lines, size = await run_in_threadpool(_validate, tmp, name, settings, options, m)
-        os.replace(tmp, settings.programs / f"{job_id}.ngc")
-        _fsync_dir(settings.programs)
+        toml = None
+        if machine not in PRESETS:
+            registered = await run_in_threadpool(store.machine, machine)
+            if registered is None:
+                raise Problem(422, f"machine: unknown machine {machine!r}", field="machine")
+            toml = registered.toml
+        lines, size = await checker.accept(
+            tmp, settings.programs / f"{job_id}.ngc", name, options, machine, toml
+        )
     finally:
         tmp.unlink(missing_ok=True)
-    row = await run_in_threadpool(
-        store.create_job,
+    row = await intake.add(
         id=job_id,
         machine=machine,
         program_name=name,
@@ -242,7 +241,6 @@ async def submit(request: Request, settings: SETTINGS, store: STORE, wake: WAKE)
         program_lines=lines,
         options=options.model_dump(),
     )
-    wake()
     return _json(row, 202, Location=f"/api/v1/jobs/{row.id}")
 
 
@@ -403,60 +401,6 @@ def _check_name(name: str) -> None:
         raise Problem(422, "program name: too long or has control characters", field="program")
     if not name.lower().endswith(EXTENSIONS):
         raise Problem(415, f"program {name!r}: expected one of {', '.join(EXTENSIONS)}")
-
-
-def _validate(
-    path: Path, name: str, settings: Settings, options: JobOptions, m: machine_mod.Machine
-) -> tuple[int, int]:
-    """Cheap checks on every program; small ones are interpreted in full while the
-    request waits (400 on a G-code error) and their duration bound held against the
-    caps (422). Returns (lines, bytes)."""
-    size = path.stat().st_size
-    lines = 0
-    seen_code = False
-    with open(path, "rb") as f:
-        for lines, raw in enumerate(f, 1):
-            if b"\0" in raw:
-                raise Problem(
-                    400, "binary data (NUL byte) in the program", "Invalid program", line=lines
-                )
-            if len(raw.rstrip(b"\r\n")) > 255:
-                raise Problem(
-                    400,
-                    "Command too long (over 255 characters)",
-                    "Invalid program",
-                    line=lines,
-                    column=256,
-                )
-            if not seen_code and raw.strip().removeprefix(b"\xef\xbb\xbf") not in (b"", b"%"):
-                seen_code = True
-    if not seen_code:
-        raise Problem(400, "empty program: no G-code in it", "Invalid program")
-    if size <= settings.sync_validate_bytes:
-        try:
-            probe = Job(path, m, options_of(settings, options.model_dump()), source=name)
-            moves = probe.program_moves(probe.program_start)
-            bound = duration_bound(m, moves, probe.program_start)
-        except InputError as exc:
-            p = from_input_error(exc, 400, "Invalid program")
-            p.extra["file"] = name
-            raise p from None
-        try:
-            check_caps(settings, bound, probe.dt, disk_free(settings))
-        except CapExceeded as exc:
-            raise Problem(exc.status, exc.problem["detail"], exc.problem["title"]) from None
-    return lines, size
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _remove_files(settings: Settings, job_id: str) -> None:

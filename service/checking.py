@@ -1,0 +1,189 @@
+"""A submitted program's checks, run while the request waits, in a pool of processes.
+
+Every program gets the cheap checks (a NUL byte, a line over 255 characters, no code
+at all); one up to ``Settings.sync_validate_bytes`` is interpreted in full, so a
+G-code error is a 400 at once, and its duration's lower bound is held against the
+caps. The interpreting runs in ``Settings.check_workers`` processes (spawned and
+warmed before the server says it is ready), so a burst of submissions is checked side
+by side on the machine's cores instead of one at a time behind the server's GIL; with
+``check_workers=0`` it runs in the server's thread pool.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import multiprocessing as mp
+import os
+import uuid
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+from starlette.concurrency import run_in_threadpool
+
+from postproc.errors import InputError
+from postproc.machine import Machine
+from postproc.motion.estimate import duration_bound
+from postproc.pipeline import Job
+
+from .problems import Problem, from_input_error
+from .runner import PRESETS, CapExceeded, check_caps, child_init, disk_free, machine_of, options_of
+from .schemas import JobOptions
+from .settings import Settings
+
+EXAMPLE = "G21 G90 G94\nG1 X10 Y5 F600\nG2 X20 Y5 I5 J0\nM2\n"
+"""A valid program: the documented example, which also warms each checking process."""
+
+
+def validate(
+    path: Path, name: str, settings: Settings, options: JobOptions, m: Machine
+) -> tuple[int, int]:
+    """Cheap checks on every program; small ones are interpreted in full (400 on a
+    G-code error) and their duration bound held against the caps (422 or 507).
+    Returns (lines, bytes)."""
+    size = path.stat().st_size
+    lines = 0
+    seen_code = False
+    with open(path, "rb") as f:
+        for lines, raw in enumerate(f, 1):
+            if b"\0" in raw:
+                raise Problem(
+                    400, "binary data (NUL byte) in the program", "Invalid program", line=lines
+                )
+            if len(raw.rstrip(b"\r\n")) > 255:
+                raise Problem(
+                    400,
+                    "Command too long (over 255 characters)",
+                    "Invalid program",
+                    line=lines,
+                    column=256,
+                )
+            if not seen_code and raw.strip().removeprefix(b"\xef\xbb\xbf") not in (b"", b"%"):
+                seen_code = True
+    if not seen_code:
+        raise Problem(400, "empty program: no G-code in it", "Invalid program")
+    if size <= settings.sync_validate_bytes:
+        try:
+            probe = Job(path, m, options_of(settings, options.model_dump()), source=name)
+            moves = probe.program_moves(probe.program_start)
+            bound = duration_bound(m, moves, probe.program_start)
+        except InputError as exc:
+            p = from_input_error(exc, 400, "Invalid program")
+            p.extra["file"] = name
+            raise p from None
+        try:
+            check_caps(settings, bound, probe.dt, disk_free(settings))
+        except CapExceeded as exc:
+            raise Problem(exc.status, exc.problem["detail"], exc.problem["title"]) from None
+    return lines, size
+
+
+def accept(
+    tmp: Path, dest: Path, name: str, settings: Settings, options: JobOptions, machine: str,
+    toml: str | None,
+) -> tuple[int, int]:  # fmt: skip
+    """The blocking part of a submission, in one trip: the machine (a preset, or the
+    registered file's ``toml``), the program checked, then synced, moved to ``dest``
+    and its folder synced. Returns (lines, bytes)."""
+    try:
+        m = machine_of(machine, toml)
+    except InputError as exc:
+        raise Problem(422, f"machine: {exc.message}", field="machine") from None
+    lines, size = validate(tmp, name, settings, options, m)
+    with open(tmp, "rb") as f:  # on the disk before its name is, and before the 202
+        os.fsync(f.fileno())
+    os.replace(tmp, dest)
+    fsync_dir(dest.parent)
+    return lines, size
+
+
+def warm(settings: Settings) -> None:
+    """Load what checking loads (each preset machine, the compiled interpreter and
+    estimator, from numba's cache), so the first submissions do not wait for it."""
+    tmp = settings.programs / f".{uuid.uuid4().hex}.upload"
+    try:
+        tmp.write_text(EXAMPLE, encoding="utf-8")
+        for name in sorted(PRESETS):
+            with contextlib.suppress(Problem):  # a full disk refuses it: loaded all the same
+                validate(tmp, "warm.ngc", settings, JobOptions(), machine_of(name, None))
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def fsync_dir(path: Path) -> None:
+    """Sync a folder, so a file just moved into it stays there after a power cut."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _process_init(settings: Settings) -> None:
+    child_init(nice=False)
+    warm(settings)
+
+
+def _ready() -> int:
+    return os.getpid()
+
+
+class Checker:
+    """Where submissions are checked: a warmed process pool, or the thread pool."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.pool: ProcessPoolExecutor | None = None
+
+    async def start(self) -> None:
+        """Spawn and warm the processes (or warm this one) before the server is ready."""
+        n = self.settings.check_workers
+        if n == 0:
+            await run_in_threadpool(warm, self.settings)
+            return
+        self.pool = self._new_pool()
+        # n tasks at once start n processes, each warmed by its initializer
+        await asyncio.gather(*(asyncio.wrap_future(self.pool.submit(_ready)) for _ in range(n)))
+
+    async def accept(
+        self, tmp: Path, dest: Path, name: str, options: JobOptions, machine: str,
+        toml: str | None,
+    ) -> tuple[int, int]:  # fmt: skip
+        """:func:`accept` in a checking process (or the thread pool)."""
+        if self.pool is None:
+            return await run_in_threadpool(
+                accept, tmp, dest, name, self.settings, options, machine, toml
+            )
+        args = (tmp, dest, name, self.settings, options, machine, toml)
+        for attempt in range(2):
+            pool = self.pool
+            try:
+                return await asyncio.wrap_future(pool.submit(accept, *args))
+            except BrokenProcessPool:  # a checking process died: a new pool, once
+                if self.pool is pool:
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    self.pool = self._new_pool()
+                if attempt:
+                    raise Problem(
+                        503,
+                        "a checking process stopped twice while checking this program "
+                        "(out of memory?); the service started new ones",
+                    ) from None
+        raise AssertionError("unreachable")
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(
+            max_workers=self.settings.check_workers,
+            mp_context=mp.get_context("spawn"),
+            initializer=_process_init,
+            initargs=(self.settings,),
+        )
+
+    def close(self) -> None:
+        """Stop the processes."""
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
