@@ -15,9 +15,11 @@ import asyncio
 import contextlib
 import multiprocessing as mp
 import os
-import uuid
-from concurrent.futures import ProcessPoolExecutor
+import tempfile
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from multiprocessing.queues import SimpleQueue
 from pathlib import Path
 
 from starlette.concurrency import run_in_threadpool
@@ -101,14 +103,12 @@ def accept(
 def warm(settings: Settings) -> None:
     """Load what checking loads (each preset machine, the compiled interpreter and
     estimator, from numba's cache), so the first submissions do not wait for it."""
-    tmp = settings.programs / f".{uuid.uuid4().hex}.upload"
-    try:
-        tmp.write_text(EXAMPLE, encoding="utf-8")
+    with tempfile.TemporaryDirectory(prefix="hexapod-warm-") as folder:
+        path = Path(folder) / "warm.ngc"
+        path.write_text(EXAMPLE, encoding="utf-8")
         for name in sorted(PRESETS):
             with contextlib.suppress(Problem):  # a full disk refuses it: loaded all the same
-                validate(tmp, "warm.ngc", settings, JobOptions(), machine_of(name, None))
-    finally:
-        tmp.unlink(missing_ok=True)
+                validate(path, "warm.ngc", settings, JobOptions(), machine_of(name, None))
 
 
 def fsync_dir(path: Path) -> None:
@@ -123,13 +123,25 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _process_init(settings: Settings) -> None:
+def _process_init(settings: Settings, warmed: SimpleQueue) -> None:
     child_init(nice=False)
     warm(settings)
+    warmed.put(os.getpid())
 
 
-def _ready() -> int:
-    return os.getpid()
+def _wait_warm(warmed: SimpleQueue, started: list[Future], n: int) -> None:
+    """Wait until ``n`` processes said they are warm; raise what broke the pool if one
+    died first (its initializer failed, say), instead of waiting for ever."""
+    told = 0
+    while told < n:
+        if not warmed.empty():
+            warmed.get()
+            told += 1
+            continue
+        for fut in started:
+            if fut.done() and fut.exception() is not None:
+                raise fut.exception()
+        time.sleep(0.02)
 
 
 class Checker:
@@ -146,8 +158,8 @@ class Checker:
             await run_in_threadpool(warm, self.settings)
             return
         self.pool = self._new_pool()
-        # n tasks at once start n processes, each warmed by its initializer
-        await asyncio.gather(*(asyncio.wrap_future(self.pool.submit(_ready)) for _ in range(n)))
+        started = [self.pool.submit(os.getpid) for _ in range(n)]  # n at once start n processes
+        await run_in_threadpool(_wait_warm, self._warmed, started, n)
 
     async def accept(
         self, tmp: Path, dest: Path, name: str, options: JobOptions, machine: str,
@@ -176,11 +188,14 @@ class Checker:
         raise AssertionError("unreachable")
 
     def _new_pool(self) -> ProcessPoolExecutor:
+        """A pool whose processes each say on ``_warmed`` when they are warm."""
+        ctx = mp.get_context("spawn")
+        self._warmed = ctx.SimpleQueue()
         return ProcessPoolExecutor(
             max_workers=self.settings.check_workers,
-            mp_context=mp.get_context("spawn"),
+            mp_context=ctx,
             initializer=_process_init,
-            initargs=(self.settings,),
+            initargs=(self.settings, self._warmed),
         )
 
     def close(self) -> None:
