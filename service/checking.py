@@ -26,11 +26,9 @@ from starlette.concurrency import run_in_threadpool
 
 from postproc.errors import InputError
 from postproc.machine import Machine
-from postproc.motion.estimate import duration_bound
-from postproc.pipeline import Job
 
 from .problems import Problem, from_input_error
-from .runner import PRESETS, CapExceeded, check_caps, child_init, disk_free, machine_of, options_of
+from .runner import PRESETS, CapExceeded, child_init, machine_of, options_of, probe_caps
 from .schemas import JobOptions
 from .settings import Settings
 
@@ -67,15 +65,11 @@ def validate(
         raise Problem(400, "empty program: no G-code in it", "Invalid program")
     if size <= settings.sync_validate_bytes:
         try:
-            probe = Job(path, m, options_of(settings, options.model_dump()), source=name)
-            moves = probe.program_moves(probe.program_start)
-            bound = duration_bound(m, moves, probe.program_start)
+            probe_caps(settings, path, m, options_of(settings, options.model_dump()), name)
         except InputError as exc:
             p = from_input_error(exc, 400, "Invalid program")
             p.extra["file"] = name
             raise p from None
-        try:
-            check_caps(settings, bound, probe.dt, disk_free(settings))
         except CapExceeded as exc:
             raise Problem(exc.status, exc.problem["detail"], exc.problem["title"]) from None
     return lines, size
@@ -171,21 +165,29 @@ class Checker:
                 accept, tmp, dest, name, self.settings, options, machine, toml
             )
         args = (tmp, dest, name, self.settings, options, machine, toml)
-        for attempt in range(2):
-            pool = self.pool
-            try:
-                return await asyncio.wrap_future(pool.submit(accept, *args))
-            except BrokenProcessPool:  # a checking process died: a new pool, once
-                if self.pool is pool:
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    self.pool = self._new_pool()
-                if attempt:
-                    raise Problem(
-                        503,
-                        "a checking process stopped twice while checking this program "
-                        "(out of memory?); the service started new ones",
-                    ) from None
-        raise AssertionError("unreachable")
+        try:
+            return await self._in_pool(args)
+        except BrokenProcessPool:  # a checking process died: once more, in the new pool
+            pass
+        try:
+            return await self._in_pool(args)
+        except BrokenProcessPool:
+            raise Problem(
+                503,
+                "a checking process stopped twice while checking this program "
+                "(out of memory?); the service started new ones",
+            ) from None
+
+    async def _in_pool(self, args: tuple) -> tuple[int, int]:
+        """:func:`accept` in the pool; a pool that broke is replaced before this raises."""
+        pool = self.pool
+        try:
+            return await asyncio.wrap_future(pool.submit(accept, *args))
+        except BrokenProcessPool:
+            if self.pool is pool:  # not yet replaced by another submission
+                pool.shutdown(wait=False, cancel_futures=True)
+                self.pool = self._new_pool()
+            raise
 
     def _new_pool(self) -> ProcessPoolExecutor:
         """A pool whose processes each say on ``_warmed`` when they are warm."""

@@ -27,14 +27,10 @@ JOB_ID = Annotated[str, PathParam(description="job id (32 hex digits)")]
 _JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 
-def _settings(request: Request) -> Settings:
-    return request.app.state.settings
-
-
 async def settings_of(request: Request) -> Settings:
     """The service's settings (``async``: FastAPI runs a plain ``def`` dependency in
     its thread pool, a hop per request that a concurrent burst queues behind)."""
-    return _settings(request)
+    return request.app.state.settings
 
 
 async def store_of(request: Request) -> Store:
@@ -69,7 +65,7 @@ async def authorized(
 ) -> None:
     """401 unless the request carries the server's API key (when it has one), as
     ``X-Api-Key`` or ``Authorization: Bearer``."""
-    key = _settings(request).api_key
+    key = (await settings_of(request)).api_key
     if key is None:
         return
     given = key_header if key_header is not None else (bearer.credentials if bearer else None)

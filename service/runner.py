@@ -63,15 +63,21 @@ def machine_of(name: str, toml: str | None) -> machine_mod.Machine:
     return machine_mod.from_toml(toml, f"machine:{name}")
 
 
-def resolve_machine(store: Store, name: str) -> machine_mod.Machine:
-    """A preset or a registered machine by name (the store read each time, so a
-    machine registered again is seen at once; its parsing only when its text changed)."""
+def machine_text(store: Store, name: str) -> str | None:
+    """A machine's file text as :func:`machine_of` takes it: None for a preset, else the
+    registered file's (read from the store each time, so one registered again is seen
+    at once)."""
     if name in PRESETS:
-        return machine_of(name, None)
+        return None
     row = store.machine(name)
     if row is None:
         raise InputError(f"unknown machine {name!r}", "machine", field="machine")
-    return machine_of(name, row.toml)
+    return row.toml
+
+
+def resolve_machine(store: Store, name: str) -> machine_mod.Machine:
+    """A preset or a registered machine by name (parsed only when its text changed)."""
+    return machine_of(name, machine_text(store, name))
 
 
 def options_of(settings: Settings, opts: dict) -> Options:
@@ -186,6 +192,18 @@ def _check_running_caps(settings: Settings, t: float, samples: int, line: int) -
         raise CapExceeded(f"planned past the {cap} cap at line {line}", "Job over its caps")
 
 
+def probe_caps(
+    settings: Settings, program: Path, m: machine_mod.Machine, options: Options, source: str
+) -> tuple[Job, DurationBound]:
+    """The program interpreted (a G-code error is an :class:`InputError`) and its
+    duration's lower bound held against the caps and the disk (:class:`CapExceeded`):
+    what a submission checks while the request waits, and a job again before it plans."""
+    probe = Job(program, m, options, source=source)
+    bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)
+    check_caps(settings, bound, probe.dt, disk_free(settings))
+    return probe, bound
+
+
 def disk_free(settings: Settings) -> int:
     """Bytes free where the results go."""
     return shutil.disk_usage(settings.data_dir).free
@@ -212,9 +230,7 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
         m = resolve_machine(store, row.machine)
         options = options_of(settings, opts)
         program = settings.programs / f"{job_id}.ngc"
-        probe = Job(program, m, options, source=row.program_name)
-        bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)
-        check_caps(settings, bound, probe.dt, disk_free(settings))
+        probe, bound = probe_caps(settings, program, m, options, row.program_name)
 
         at = {"line": -1, "since": 0.0}  # the line last reported and the time it first was
 

@@ -176,11 +176,10 @@ def test_default_caps_accept_ten_hours_that_fit_the_disk(tmp_path):
 
 
 def test_results_that_would_not_fit_the_disk_are_refused_with_the_numbers(tmp_path, monkeypatch):
-    from service import checking
     from service.routers import jobs
 
     free = 3 << 30  # 3 GiB free, 1 GiB of it the reserve
-    for module in (jobs, checking, runner):
+    for module in (jobs, runner):
         monkeypatch.setattr(module, "disk_free", lambda s: free)
     settings = _settings(tmp_path, check_workers=0)  # checked here, where the patch holds
     m = machine_mod.load("paper")

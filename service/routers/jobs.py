@@ -21,6 +21,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 from pydantic import BeforeValidator
 from starlette.concurrency import run_in_threadpool
 
+from postproc.errors import InputError
 from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS
 
 from .. import uploads
@@ -28,7 +29,7 @@ from ..checking import EXAMPLE
 from ..deps import CHECKER, INTAKE, JOB_ID, ROW, SETTINGS, STORE, authorized, result_file
 from ..formats import FORMAT, FORMATS, negotiate, stream_responses, table
 from ..problems import Problem
-from ..runner import PRESETS, disk_free
+from ..runner import PRESETS, disk_free, machine_text
 from ..schemas import (
     TERMINAL,
     JobList,
@@ -222,12 +223,12 @@ async def submit(
                 f"max_blocks: at most the server's cap, {settings.max_blocks:,}",
                 field="max_blocks",
             )
-        toml = None
+        toml = None  # a preset's: it needs no trip to the store
         if machine not in PRESETS:
-            registered = await run_in_threadpool(store.machine, machine)
-            if registered is None:
-                raise Problem(422, f"machine: unknown machine {machine!r}", field="machine")
-            toml = registered.toml
+            try:
+                toml = await run_in_threadpool(machine_text, store, machine)
+            except InputError as exc:
+                raise Problem(422, f"machine: {exc.message}", field="machine") from None
         lines, size = await checker.accept(
             tmp, settings.programs / f"{job_id}.ngc", name, options, machine, toml
         )
