@@ -12,6 +12,7 @@ import tempfile
 import threading
 from pathlib import Path
 
+from postproc.cli.options import folders_of
 from postproc.errors import InputError
 
 from .settings import HEARTBEAT_S, LOCAL_HOSTS, Settings
@@ -105,10 +106,7 @@ def _settings(args: argparse.Namespace, api_key: str | None = None) -> Settings:
         )
     if args.max_blocks < 1:
         raise InputError("--max-blocks must be at least 1", "--max-blocks")
-    folders = tuple(Path(d) for d in (args.subroutine_path or "").split(os.pathsep) if d)
-    for d in folders:
-        if not d.is_dir():
-            raise InputError(f"no such folder: {d}", "--subroutine-path")
+    folders = folders_of(args.subroutine_path)
     return Settings(
         data_dir=Path(args.data),
         db_url=args.db,

@@ -312,3 +312,18 @@ def test_a_negative_value_reads_with_or_without_equals(paper, capsys, tmp_path):
     assert args.pose == [-1, 2, -3.5, 0, -0.5, 0]
     with pytest.raises(SystemExit):  # a mistyped option is still refused as one
         parse(["post", str(prog), "--offset", "-70,0,0"])
+
+
+@pytest.mark.parametrize("command", ["parse", "post", "serve"])
+def test_a_subroutine_folder_that_is_not_there_is_refused_by_name(command, tmp_path, capsys):
+    from postproc.cli.main import main
+    from postproc.cli.post import DEMO
+
+    missing = tmp_path / "nowhere"
+    (tmp_path / "lib").mkdir()
+    given = f"{tmp_path / 'lib'}:{missing}"
+    args = [command, "--subroutine-path", given]
+    args += ["--data", str(tmp_path / "data")] if command == "serve" else [str(DEMO)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert f"--subroutine-path: error: no such folder: {missing}" in err

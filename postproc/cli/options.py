@@ -99,6 +99,15 @@ def add_gcode_arguments(p: argparse.ArgumentParser, var_out: bool = True) -> Non
     )
 
 
+def folders_of(text: str | None, option: str = "--subroutine-path") -> tuple[Path, ...]:
+    """The folders a ``DIR[:DIR]`` option names (``os.pathsep`` between), each checked."""
+    folders = tuple(Path(d) for d in (text or "").split(os.pathsep) if d)
+    for d in folders:
+        if not d.is_dir():
+            raise InputError(f"no such folder: {d}", option)
+    return folders
+
+
 def gcode_options_of(args: argparse.Namespace) -> dict[str, Any]:
     """The :class:`~postproc.pipeline.Options` fields the G-code arguments set, read and
     checked (the tool table and parameter file parsed, the folders found)."""
@@ -107,12 +116,7 @@ def gcode_options_of(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.max_blocks < 1:
         raise InputError("--max-blocks must be at least 1", "--max-blocks")
-    folders: tuple[str, ...] = ()
-    if args.subroutine_path:
-        folders = tuple(d for d in args.subroutine_path.split(os.pathsep) if d)
-        for d in folders:
-            if not Path(d).is_dir():
-                raise InputError(f"no such folder: {d}", "--subroutine-path")
+    folders = tuple(map(str, folders_of(args.subroutine_path)))
     var_out = getattr(args, "var_out", None)
     if var_out and not Path(var_out).resolve().parent.is_dir():
         raise InputError("output folder does not exist", var_out)
