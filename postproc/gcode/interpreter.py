@@ -1614,34 +1614,38 @@ class Interpreter:
         if "@" in w and "^" in w:
             r, th = w["@"], math.radians(w["^"])
         elif "@" in w:
-            if p[0] == 0 and p[1] == 0:
-                raise self.error(
-                    block, "Must specify angle in polar coordinate if at the origin", "@"
-                )
+            self._off_origin(
+                block, p, "@", "Must specify angle in polar coordinate if at the origin"
+            )
             r, th = w["@"], math.atan2(p[1], p[0])
         else:
             r, th = math.hypot(p[0], p[1]), math.radians(w["^"])
         p[0], p[1] = r * math.cos(th), r * math.sin(th)
 
+    def _off_origin(self, block: Block, p: list[float], word: str, message: str) -> None:
+        """LinuxCNC's refusal of a polar word whose angle the XY origin leaves undefined."""
+        if p[0] == 0 and p[1] == 0:
+            raise self.error(block, message, word)
+
     def _polar_incremental(self, block: Block, p: list[float]) -> None:
         w = block.words
         if "@" in w:
-            if p[0] == 0 and p[1] == 0:
-                raise self.error(
-                    block,
-                    "Incremental motion with polar coordinates is indeterminate when at the origin",
-                    "@",
-                )
+            self._off_origin(
+                block,
+                p,
+                "@",
+                "Incremental motion with polar coordinates is indeterminate when at the origin",
+            )
             th = math.atan2(p[1], p[0])
             r = math.hypot(p[0], p[1]) + w["@"]
             p[0], p[1] = r * math.cos(th), r * math.sin(th)
         if "^" in w:
-            if p[0] == 0 and p[1] == 0:
-                raise self.error(
-                    block,
-                    "G91 motion with polar coordinates is indeterminate when at the origin",
-                    "^",
-                )
+            self._off_origin(
+                block,
+                p,
+                "^",
+                "G91 motion with polar coordinates is indeterminate when at the origin",
+            )
             th = math.atan2(p[1], p[0]) + math.radians(w["^"])
             r = math.hypot(p[0], p[1])
             p[0], p[1] = r * math.cos(th), r * math.sin(th)
