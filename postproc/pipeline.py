@@ -25,7 +25,7 @@ from threadpoolctl import threadpool_limits
 from .canon import Move
 from .checks.limits import Checker, Span, Stats
 from .errors import Refused
-from .gcode import GCodeWarning, ToolTable, read_tool_table
+from .gcode import GCodeWarning, ToolTable
 from .gcode.inifile import IniSettings
 from .gcode.interpreter import MAX_BLOCKS
 from .machine import Machine, posemap
@@ -145,9 +145,6 @@ class Job:
         self.start = tuple(float(v) for v in posemap.home_position(machine))
         self.result = Result()
         opts = self.options
-        tools = opts.tools
-        if tools is None and machine.tool_table is not None:
-            tools = read_tool_table(machine.tool_table)
         self.reading = Program(
             str(program),
             text,
@@ -156,15 +153,14 @@ class Job:
             block_delete=opts.block_delete,
             parameters=opts.parameters,
             fixture=opts.fixture,
-            tools=tools,
-            subroutine_path=(*opts.subroutine_path, *map(str, machine.subroutine_path)),
+            tools=opts.tools,
+            subroutine_path=opts.subroutine_path,
             max_blocks=opts.max_blocks,
-            curve_tolerance=machine.spec.motion.blend_tolerance_mm,
             var_in=opts.var_in,
             var_out=opts.var_out,
             own_folder=opts.own_folder,
             ini=opts.ini,
-        )
+        ).on(machine)
         self.program_start = self.reading.position_of(self.start)
 
     def program_moves(

@@ -33,25 +33,17 @@ def register_parse(sub: argparse._SubParsersAction) -> None:
 def _parse(args: argparse.Namespace) -> int:
     import json
 
-    from ..gcode import read_tool_table
     from ..motion.program import Program
 
-    opts = gcode_options_of(args)
+    program = Program(args.program, False, args.program, **gcode_options_of(args))
     start = (0.0,) * 6
-    tolerance = None
-    subroutines: tuple[str, ...] = ()
     if args.machine:
         from .. import machine
         from ..machine import posemap
 
         m = machine.load(args.machine)
         start = tuple(float(v) for v in posemap.home_position(m))
-        tolerance = m.spec.motion.blend_tolerance_mm
-        subroutines = tuple(map(str, m.subroutine_path))
-        if opts["tools"] is None and m.tool_table is not None:
-            opts["tools"] = read_tool_table(m.tool_table)
-    opts["subroutine_path"] += subroutines
-    program = Program(args.program, False, args.program, curve_tolerance=tolerance, **opts)
+        program = program.on(m)
     moves = program.moves(start, lambda w: print(w, file=sys.stderr))
     write = sys.stdout.write
     dumps = json.JSONEncoder(separators=(",", ":")).encode

@@ -8,12 +8,20 @@ itself instead of receiving a million canonical moves through a pipe.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ..canon import Event, Move
-from ..gcode import GCodeWarning, ToolTable, parse_file, parse_text, write_var_file
+from ..gcode import (
+    GCodeWarning,
+    ToolTable,
+    parse_file,
+    parse_text,
+    read_tool_table,
+    write_var_file,
+)
 from ..gcode.inifile import IniSettings
 from ..gcode.interpreter import MAX_BLOCKS
+from ..machine import Machine
 from .fixture import Fixture
 
 
@@ -52,6 +60,20 @@ class Program:
     var_out: str | None = None
     own_folder: bool = True
     ini: IniSettings | None = None
+
+    def on(self, machine: Machine) -> Program:
+        """The program read as ``machine``'s file says: its tool table unless one was
+        given, its subroutine folders after the given ones, its blend tolerance for
+        splines (what ``hexapod post`` and ``hexapod parse -m`` both read with)."""
+        tools = self.tools
+        if tools is None and machine.tool_table is not None:
+            tools = read_tool_table(machine.tool_table)
+        return replace(
+            self,
+            tools=tools,
+            subroutine_path=(*self.subroutine_path, *map(str, machine.subroutine_path)),
+            curve_tolerance=machine.spec.motion.blend_tolerance_mm,
+        )
 
     def moves(
         self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
