@@ -15,7 +15,7 @@ from postproc.errors import InputError
 from .. import uploads
 from ..deps import SETTINGS, STORE, authorized
 from ..problems import Problem, from_input_error
-from ..runner import resolve_machine
+from ..runner import PRESETS, machine_of, resolve_machine
 from ..schemas import MachineDetail, MachineList, MachineSummary, problems
 
 router = APIRouter(prefix="/api/v1/machines", tags=["machines"], dependencies=[Depends(authorized)])
@@ -42,11 +42,11 @@ def content_type(request: Request) -> str:
 async def list_machines(store: STORE) -> MachineList:
     """The presets, then the registered machines."""
     out = [
-        MachineSummary(name=n, source="preset", description=machine_mod.load(n).spec.description)
-        for n in machine_mod.presets()
+        MachineSummary(name=n, source="preset", description=machine_of(n, None).spec.description)
+        for n in sorted(PRESETS)
     ]
     for row in await run_in_threadpool(store.machines):
-        spec = machine_mod.from_toml(row.toml).spec
+        spec = machine_of(row.name, row.toml).spec
         out.append(MachineSummary(name=row.name, source="registered", description=spec.description))
     return MachineList(machines=out)
 
@@ -54,7 +54,7 @@ async def list_machines(store: STORE) -> MachineList:
 @router.get("/{name}", response_model=MachineDetail, responses=problems(401, 404))
 async def get_machine(name: str, store: STORE) -> MachineDetail:
     """One machine: its resolved spec (JSON) and its TOML."""
-    source = "preset" if name in machine_mod.presets() else "registered"
+    source = "preset" if name in PRESETS else "registered"
     try:
         m = await run_in_threadpool(resolve_machine, store, name)
     except InputError:
@@ -123,9 +123,9 @@ async def register_machine(request: Request, settings: SETTINGS, store: STORE) -
                 field=key,
             )
     name = m.name
-    if name in machine_mod.presets() or not re.fullmatch(r"[A-Za-z0-9._-]{1,100}", name):
+    if name in PRESETS or not re.fullmatch(r"[A-Za-z0-9._-]{1,100}", name):
         raise Problem(
-            409 if name in machine_mod.presets() else 422,
+            409 if name in PRESETS else 422,
             f"machine name {name!r} is a preset or not a plain name (letters, digits, . _ -)",
             field="name",
         )
