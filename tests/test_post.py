@@ -454,6 +454,31 @@ def test_ctrl_c_while_a_kernel_loads_exits_130_without_a_traceback(monkeypatch):
         main(["post"])
 
 
+def test_ctrl_c_that_lands_in_a_finaliser_still_stops_the_command_quietly():
+    """A SIGINT that Python delivers inside a ``__del__`` (llvmlite frees its objects so)
+    is not lost to an "Exception ignored" line: the command stops with 130, silent."""
+    import sys
+
+    code = (
+        "import sys, time\n"
+        "from postproc.cli import main as cli_main, post\n"
+        "class Freed:\n"
+        "    def __del__(self):\n"
+        "        raise KeyboardInterrupt  # what a Ctrl-C landing in a finaliser raises\n"
+        "def job(args):\n"
+        "    Freed()\n"
+        "    t = time.monotonic()\n"
+        "    while time.monotonic() - t < 30:  # work the interrupt must stop\n"
+        "        pass\n"
+        "    print('not interrupted')\n"
+        "    return 0\n"
+        "post.run_post = job\n"
+        "sys.exit(cli_main.main(['post']))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    assert (done.returncode, done.stdout, done.stderr) == (130, b"", b"")
+
+
 def test_ctrl_c_mid_job_stops_every_process_quietly(tmp_path):
     """SIGINT to the command's group (what a terminal's Ctrl-C does) while the three
     processes stream: exit 130, nothing on stderr, no partial output, no process left."""

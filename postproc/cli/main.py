@@ -8,16 +8,20 @@ its parser and sets ``func``. This module never imports ``service`` or
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import os
 import re
 import sys
+import threading
+import time
 
 # The kernels here multiply many small matrices; BLAS threads only contend with the
 # second process of `hexapod post --jobs 2`. Set before numpy loads; a user's setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
+from typing import Any
 
 from .. import __version__
 from ..errors import InputError, Refused
@@ -55,6 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; bad input exits 2 with ``FILE:LINE:COL: error: MESSAGE``."""
     args = build_parser().parse_args(argv)
     report_compiling()
+    hook = sys.unraisablehook
+    sys.unraisablehook = _Redeliver(hook)
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
@@ -73,4 +79,39 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 130
         raise
     finally:
+        sys.unraisablehook = hook
         done_compiling()
+
+
+class _Redeliver:
+    """Takes a Ctrl-C that landed in a finaliser (llvmlite frees its objects in
+    ``__del__``), where Python would print "Exception ignored" and drop it, and delivers
+    it to the main thread again from a thread of its own, once the main thread has left
+    the hook; one that lands in a finaliser (or the hook) again comes back here. At most
+    one delivery is pending, so the command never sees two for one Ctrl-C."""
+
+    def __init__(self, hook: Callable[[Any], None]) -> None:
+        self.hook = hook
+        self.pending = threading.Event()
+        self.deliverer: threading.Thread | None = None
+
+    def __call__(self, unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            self.hook(unraisable)
+            return
+        if self.deliverer is None:  # started at the first (nothing to deliver before)
+            self.deliverer = threading.Thread(target=self._deliver, name="ctrl-c", daemon=True)
+            self.deliverer.start()
+        while True:
+            try:
+                self.pending.set()
+                return
+            except KeyboardInterrupt:  # the pending one landed here: ask for it again
+                continue
+
+    def _deliver(self) -> None:
+        while True:
+            self.pending.wait()
+            time.sleep(0.01)  # let the main thread leave the hook (if not, it asks again)
+            self.pending.clear()
+            _thread.interrupt_main()
