@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -64,6 +65,18 @@ def binary(op: str, a: float, b: float) -> float:
     }[op]()
 
 
+PI_L = 4 * np.arctan(np.longdouble(1))
+"""pi in long double, as C's M_PIl."""
+
+
+def wide(fn, v: float) -> float:
+    """A trigonometric function of ``v`` degrees as LinuxCNC's C++ computes it: the
+    angle and the function in long double, ``cos((v * M_PIl) / 180.0)``."""
+    if not math.isfinite(v):
+        raise Undefined
+    return float(fn((np.longdouble(v) * PI_L) / 180))
+
+
 def unary(name: str, v: float) -> float:
     """LinuxCNC's execute_unary, in Python (degrees in and out); its result is checked
     as a real value, so a NaN or an infinity out of it is an error."""
@@ -75,9 +88,9 @@ def unary(name: str, v: float) -> float:
     try:
         return {
             "ABS": lambda: abs(v),
-            "COS": lambda: math.cos(v * d),
-            "SIN": lambda: math.sin(v * d),
-            "TAN": lambda: math.tan(v * d),
+            "COS": lambda: wide(np.cos, v),
+            "SIN": lambda: wide(np.sin, v),
+            "TAN": lambda: wide(np.tan, v),
             "FIX": lambda: float(math.floor(v)),
             "FUP": lambda: float(math.ceil(v)),
             "ROUND": lambda: float(math.floor(abs(v) + 0.5)) * (1 if v >= 0 else -1),
@@ -255,6 +268,23 @@ def test_random_programs_of_parameters_and_loops_match_rs274(program):
     assert error is None, f"we refused what rs274 reads: {error}"
     moves = [m for m in ours if m[0] in ("feed", "rapid")]
     assert moves == [m for m in ours if m[0] != "tool_offset"]  # nothing but motion here
+    assert compare.first_difference(ours, theirs.motions, 1e-4) is None
+
+
+@pytest.mark.skipif(oracle.RS274 is None, reason=oracle.SKIP_REASON)
+def test_large_angles_are_taken_as_linuxcnc_takes_them():
+    """SIN, COS and TAN of angles where a double's rounding shows: rs274 takes them in
+    long double (hypothesis found COS[EXP[34.171875]] 7e-4 away when we did not)."""
+    program = (
+        "G21\n"
+        "G0 X[COS[EXP[34.171875]]] Y[SIN[EXP[30.5]]] Z[TAN[10 ** 14 + 0.25]]\n"
+        "G0 X[COS[123456789.125]] Y[SIN[10000.5]] Z[COS[9999.75]]\n"
+        "G0 X[SIN[-[10 ** 13]]] Y[COS[-EXP[33]]] Z[SIN[0.5]]\n"
+        "M2\n"
+    )
+    theirs = oracle.run_program(program)
+    assert theirs.error is None, theirs.error
+    ours = compare.ours(parse_text(program))
     assert compare.first_difference(ours, theirs.motions, 1e-4) is None
 
 

@@ -31,6 +31,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 DIGITS = frozenset("0123456789")
 """The digits a number is made of (ASCII only: not every character ``isdigit`` takes)."""
 TOLERANCE_EQUAL = 0.0001
@@ -197,6 +199,23 @@ def _combine(op: str, left: Node, right: Node, col: int | None) -> Node:
 # -- unary functions -----------------------------------------------------------------
 
 _DEG = math.pi / 180.0
+_PI_L = np.longdouble("3.14159265358979323846264338327950288")
+"""LinuxCNC's ``M_PIl``: pi in C's long double."""
+_WIDE = 1e4
+"""Degrees from which SIN, COS and TAN are taken in long double. LinuxCNC's C++ takes
+them so at any angle (``cos((v * M_PIl) / 180.0)`` calls the long double ``cosl``), and
+beyond some 10^6 degrees a double's rounding of the angle moves the result in its
+fourth decimal. Below 10^4 degrees the double result is within 4e-14 of the long
+double one, at an eighth of the cost."""
+
+
+def _trig(v: float, fast: Callable[[float], float], wide: Any) -> float:
+    """``fast`` (math's) of ``v`` degrees, or ``wide`` (numpy's long double) where the
+    angle is large enough for the two to differ (an infinity stays with math, whose
+    NaN is an error where the value is read)."""
+    if abs(v) < _WIDE or not math.isfinite(v):
+        return fast(v * _DEG)
+    return float(wide((np.longdouble(v) * _PI_L) / 180))
 
 
 def _unary(name: str, v: float, col: int | None) -> float:
@@ -212,11 +231,11 @@ def _unary(name: str, v: float, col: int | None) -> float:
             raise ExprError("Argument to asin out of range", col)
         return math.asin(v) / _DEG
     if name == "cos":
-        return math.cos(v * _DEG)
+        return _trig(v, math.cos, np.cos)
     if name == "sin":
-        return math.sin(v * _DEG)
+        return _trig(v, math.sin, np.sin)
     if name == "tan":
-        return math.tan(v * _DEG)
+        return _trig(v, math.tan, np.tan)
     if name == "exp":
         try:
             return math.exp(v)
