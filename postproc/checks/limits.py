@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from ..machine import Machine
 from ..machine import kinematics as kin
-from ..machine.kernels import angular_row, leg_vector, segment_gap
+from ..machine.kernels import angular_row, leg_vector, segment_gap, singular_extremes
 from ..runtime.compiled import compiled
 
 COND_ANCHOR = 32
@@ -164,10 +164,8 @@ def _singular_extremes(f, idx, plate, base, inv_L, out):  # pragma: no cover - c
     """Largest and smallest singular values out (m, 2) of the homogeneous twist Jacobian
     at samples idx (row i = [u_i, w_i / L]).
 
-    One-sided (Hestenes) Jacobi: plane rotations make the columns orthogonal, and their
-    norms are then the singular values, each to high relative accuracy (the matrix is
-    never squared). A 6×6 needs a handful of sweeps: about half the time of LAPACK's
-    SVD through numpy, whose call overhead dominates at this size.
+    By one-sided Jacobi (:func:`~postproc.machine.kernels.singular_extremes`): about
+    half the time of LAPACK's SVD through numpy, whose call overhead dominates at 6×6.
     """
     A = np.empty((6, 6))
     for k in range(len(idx)):
@@ -182,42 +180,7 @@ def _singular_extremes(f, idx, plate, base, inv_L, out):  # pragma: no cover - c
             wx, wy, wz = angular_row(base[i, 0] - tx, base[i, 1] - ty, base[i, 2] - tz, ux, uy, uz)
             A[i, 0], A[i, 1], A[i, 2] = ux, uy, uz
             A[i, 3], A[i, 4], A[i, 5] = wx * inv_L, wy * inv_L, wz * inv_L
-        for _sweep in range(60):
-            worst = 0.0
-            for p in range(5):
-                for c in range(p + 1, 6):
-                    a = b = g = 0.0
-                    for r in range(6):
-                        a += A[r, p] * A[r, p]
-                        b += A[r, c] * A[r, c]
-                        g += A[r, p] * A[r, c]
-                    if g == 0.0:  # orthogonal already (or a zero column)
-                        continue
-                    cos = abs(g) / math.sqrt(a * b)
-                    worst = max(worst, cos)
-                    if cos < JACOBI_TOL:
-                        continue
-                    zeta = (b - a) / (2.0 * g)
-                    t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
-                    cs = 1.0 / math.sqrt(1.0 + t * t)
-                    sn = cs * t
-                    for r in range(6):
-                        x, y = A[r, p], A[r, c]
-                        A[r, p] = cs * x - sn * y
-                        A[r, c] = sn * x + cs * y
-            if worst < JACOBI_TOL:
-                break
-        hi, lo = 0.0, np.inf
-        for c in range(6):
-            s = math.sqrt(
-                A[0, c] ** 2
-                + A[1, c] ** 2
-                + A[2, c] ** 2
-                + A[3, c] ** 2
-                + A[4, c] ** 2
-                + A[5, c] ** 2
-            )
-            hi, lo = max(hi, s), min(lo, s)
+        hi, lo = singular_extremes(A, JACOBI_TOL)
         out[k, 0], out[k, 1] = hi, lo
 
 

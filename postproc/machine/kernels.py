@@ -125,6 +125,48 @@ def segment_gap(p1, q1, p2, q2):  # pragma: no cover - compiled
 
 
 @compiled(inline="always")
+def singular_extremes(A, tol):  # pragma: no cover - compiled
+    """Largest and smallest singular values of the 6×6 A, which it overwrites.
+
+    One-sided (Hestenes) Jacobi: plane rotations make the columns orthogonal, and their
+    norms are then the singular values, each to high relative accuracy (the matrix is
+    never squared). It stops once every column pair's cosine is below ``tol``.
+    """
+    for _sweep in range(60):
+        worst = 0.0
+        for p in range(5):
+            for c in range(p + 1, 6):
+                a = b = g = 0.0
+                for r in range(6):
+                    a += A[r, p] * A[r, p]
+                    b += A[r, c] * A[r, c]
+                    g += A[r, p] * A[r, c]
+                if g == 0.0:  # orthogonal already (or a zero column)
+                    continue
+                cos = abs(g) / math.sqrt(a * b)
+                worst = max(worst, cos)
+                if cos < tol:
+                    continue
+                zeta = (b - a) / (2.0 * g)
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = cs * t
+                for r in range(6):
+                    x, y = A[r, p], A[r, c]
+                    A[r, p] = cs * x - sn * y
+                    A[r, c] = sn * x + cs * y
+        if worst < tol:
+            break
+    hi, lo = 0.0, np.inf
+    for c in range(6):
+        s = math.sqrt(
+            A[0, c] ** 2 + A[1, c] ** 2 + A[2, c] ** 2 + A[3, c] ** 2 + A[4, c] ** 2 + A[5, c] ** 2
+        )
+        hi, lo = max(hi, s), min(lo, s)
+    return hi, lo
+
+
+@compiled(inline="always")
 def rate_axes_of(cp, sp, cy, sy, out, j):  # pragma: no cover - compiled
     """E for R = Rz(yaw)·Ry(pitch)·Rx(roll) from the cosines and sines of pitch and yaw:
     its row-major entries into out[0..8, j]. Column k is the spatial angular velocity
