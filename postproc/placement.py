@@ -38,6 +38,7 @@ from .machine import kinematics as kin
 from .motion.fixture import Fixture
 from .motion.trajectory import Planner
 from .pipeline import Job, map_block
+from .workspace import workspace
 
 LIMITS = (
     "length_retracted",
@@ -77,6 +78,8 @@ limit: 0.75 mm of a 150 mm stroke) before its worst samples are added and the se
 goes on; less is not worth another full post."""
 SHIFT = 1.0
 """mm the start is moved by to find which axes a program has not named yet."""
+WORKSPACE_CELLS = 40
+"""Grid steps of the coarse workspace map that gives the search a first guess."""
 UNSET = 255
 ROW = 21
 """Columns of a kept sample: position (6), carried axes (6), unplaced leg lengths (6)
@@ -548,7 +551,7 @@ def place(job: Job, bounds: Bounds) -> Placement:
     samples, carried = path_samples(job)
     objective = Objective(job.machine, samples, job.progress)
     unplaced = objective(np.zeros(4))
-    v, score = search(objective, bounds)
+    v, score = search(objective, bounds, start=workspace_start(job.machine, samples, bounds))
     rounds = 1
     while True:
         placed = Job(
@@ -583,6 +586,20 @@ def place(job: Job, bounds: Bounds) -> Placement:
         evaluations=objective.evaluations,
         rounds=rounds,
     )
+
+
+def workspace_start(machine: Machine, s: Samples, bounds: Bounds) -> NDArray[np.float64] | None:
+    """A first guess from the machinable volume: the fixture that puts the middle of the
+    program's extent at the centre of the largest box inside the volume (at home's
+    orientation, on a coarse map); None when the program turns the plate or no point
+    is reachable. The search starts from it beside its own grid's best points."""
+    if np.any(s.here[:, 3:] != 0.0):
+        return None
+    w = workspace(machine, cells=WORKSPACE_CELLS, dexterous=False)
+    if w.volume == 0.0:
+        return None
+    middle = 0.5 * (s.here[:, :3].min(axis=0) + s.here[:, :3].max(axis=0))
+    return np.clip(np.append(w.box.center - middle, 0.0), bounds.low, bounds.high)
 
 
 def _run_collecting_worst(job: Job, carried: _Carried) -> Samples:

@@ -26,6 +26,7 @@ LAYERS = {
     "machine": 1,
     "gcode": 1,
     "motion": 2,
+    "workspace": 2,
     "checks": 3,
     "output": 4,
     "canbus": 4,

@@ -79,3 +79,12 @@ def warm_post() -> None:
             main(["fk", "--legs", *["450"] * 6])
     rpy_from_matrix(np.eye(3))  # what the simulator's and the tests' poses go through
     leg_distances(machine_mod.load("paper"), np.zeros((1, 6)))
+
+
+def warm_workspace() -> None:
+    """The workspace map's kernels: a coarse map of the paper bed, its mesh and curve."""
+    from .. import machine as machine_mod
+    from ..workspace import workspace
+
+    w = workspace(machine_mod.load("paper"), cells=16, tilt_steps=1)
+    w.mesh()
