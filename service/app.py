@@ -20,10 +20,11 @@ from . import pages, problems
 from .checking import Checker
 from .guards import Guards
 from .intake import Intake
-from .routers import health, jobs, machines, views
+from .routers import health, jobs, machines, views, workspace
 from .runner import Dispatcher
 from .settings import Settings
 from .store import Store
+from .workspaces import Workspaces
 
 
 def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
@@ -38,11 +39,13 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         app.state.dispatcher = dispatcher
         app.state.intake = Intake(store, dispatcher.wake.set if dispatcher else None)
         app.state.checker = Checker(settings)
+        app.state.workspaces = Workspaces()
         await app.state.checker.start()
         if dispatcher:
             dispatcher.start()
         yield
         app.state.checker.close()
+        app.state.workspaces.close()
         app.state.intake.close()
         if dispatcher:
             dispatcher.stop()
@@ -59,7 +62,7 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
     app.state.settings = settings
     problems.install(app)
     app.add_middleware(Guards, loopback_only=settings.loopback_only)
-    for router in (health.router, machines.router, jobs.router, views.router):
+    for router in (health.router, machines.router, workspace.router, jobs.router, views.router):
         app.include_router(router)
     pages.mount(app)
     _true_openapi(app, keyed=settings.api_key is not None)

@@ -22,6 +22,7 @@ from .problems import Problem
 from .runner import result_dir
 from .settings import Settings
 from .store import JobRow, Store
+from .workspaces import Workspaces
 
 JOB_ID = Annotated[str, PathParam(description="job id (32 hex digits)")]
 _JOB_ID = re.compile(r"[0-9a-f]{32}")
@@ -46,6 +47,11 @@ async def checker_of(request: Request) -> Checker:
 async def intake_of(request: Request) -> Intake:
     """Where a handler commits a new job's row (batched with the others arriving)."""
     return request.app.state.intake
+
+
+async def workspaces_of(request: Request) -> Workspaces:
+    """The machines' workspace maps, kept and computed in the background."""
+    return request.app.state.workspaces
 
 
 SETTINGS = Annotated[Settings, Depends(settings_of)]

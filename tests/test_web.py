@@ -539,6 +539,65 @@ def test_machines_show_their_limits_and_the_platform_at_home(page, server):
     _shot(page, "machines", "#machines")
 
 
+def _pixels(d, testid: str, test: str) -> int:
+    """Pixels of a canvas whose r, g, b pass a test (a JavaScript expression)."""
+    return d.execute_script(
+        f"""
+        const c = document.querySelector(`[data-testid=${{arguments[0]}}]`);
+        const px = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0;
+        for (let k = 0; k < px.length; k += 4) {{
+          const r = px[k], g = px[k + 1], b = px[k + 2];
+          if ({test}) n++;
+        }}
+        return n;
+        """,
+        testid,
+    )
+
+
+BLUE = "b > 150 && r < 80 && g < 140"  # the sections (#2b6cb0)
+RED = "r > 150 && g < 100 && b < 100"  # a violation (#c53030)
+PINK = "r > 170 && g < 110 && b > 110"  # the selected one (#d53f8c)
+
+
+@needs_browser
+def test_the_machine_view_draws_its_workspace(page, server):
+    """The sections and the dexterous curve, from the service's workspace map."""
+    view = _one(page, "[data-testid=workspace-view]")
+    page.execute_script("arguments[0].scrollIntoView({block: 'center'})", view)
+    _wait(page, lambda d: view.get_attribute("data-drawn") == "true", 240)
+    r = httpx.get(f"{server.url}/api/v1/machines/paper/workspace").json()
+    assert f"{r['volume_mm3'] / 1e6:.2f} L" in _one(page, "#workspace-facts").text
+    assert _pixels(page, "workspace-view", BLUE) > 2000  # the sections' bars and the curve
+    assert "null" in _one(page, "#workspace-facts").text
+    _shot(page, "workspace", "#machines")
+
+
+@needs_browser
+def test_the_toolpath_view_lights_the_selected_violation(page, server):
+    job = _submit(server, OVER, "over.ngc")
+    page.get(f"{server.url}/#job={job['id']}")
+    _wait(page, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 60)
+    view = _one(page, "[data-testid=toolpath-view]")
+    page.execute_script("arguments[0].scrollIntoView({block: 'center'})", view)
+    _wait(page, lambda d: view.get_attribute("data-drawn") == "true", 30)
+    _wait(page, lambda d: "Sections" in _one(d, "#toolpath-note").text, 240)
+    path = httpx.get(f"{server.url}/api/v1/jobs/{job['id']}/toolpath").json()
+    assert path["position"][0] == [0.0, 0.0, 50.0]  # home: X0 Y0 Z50 on paper
+    assert view.get_attribute("data-lit") == "0" and _pixels(page, "toolpath-view", PINK) == 0
+    assert _pixels(page, "toolpath-view", RED) > 15  # the violation in red
+    _q(page, "[data-testid=violations] tbody tr")[0].click()
+    _wait(page, lambda d: int(view.get_attribute("data-lit")) > 0, 10)
+    assert _pixels(page, "toolpath-view", PINK) > 15
+    # the replay's point is on the path where the violation starts
+    point = [float(v) for v in view.get_attribute("data-point").split(",")]
+    span = httpx.get(f"{server.url}/api/v1/jobs/{job['id']}/report").json()["violations"][0]
+    k = int(np.argmin([abs(t - span["t_start"]) for t in path["t"]]))
+    assert np.linalg.norm(np.array(point) - path["position"][k]) < 5.0
+    _shot(page, "toolpath", "[data-testid=toolpath-view]")
+
+
 @needs_browser
 def test_labels_keyboard_and_phone_width(page, server):
     job = _submit(server, OVER, "over.ngc")

@@ -90,6 +90,7 @@ JOB_LINKS = {
         ("program", "job_program"),
         ("envelope", "job_envelope"),
         ("frames", "job_frames"),
+        ("toolpath", "job_toolpath"),
     )
 }
 
@@ -129,6 +130,7 @@ def job_model(row: JobRow) -> JobModel:
             "program": f"{base}/program",
             "envelope": f"{base}/legs/envelope",
             "frames": f"{base}/frames",
+            "toolpath": f"{base}/toolpath",
         },
     )
 

@@ -22,7 +22,7 @@ from starlette.concurrency import run_in_threadpool
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
-from postproc.machine import kinematics
+from postproc.machine import kinematics, rotation
 from postproc.output.sinks import LEG_COLUMNS, POSE_COLUMNS
 
 from ..deps import ROW, SETTINGS, STORE, authorized, result_file
@@ -218,6 +218,62 @@ async def job_frames(
             lengths=_rounded(lengths),
             margin_mm=_rounded(margin),
             plate_joints=_rounded(kinematics.plate_joints(m, pose)),
+        )
+
+    return await run_in_threadpool(compute)
+
+
+class Toolpath(BaseModel):
+    """Evenly spaced samples of a job's path in the part frame (its machine coordinates),
+    with each one's least margin, and how far the program turns the plate."""
+
+    total: int
+    t: list[float]
+    line: list[int]
+    position: list[list[float]] = Field(
+        description="x, y, z of the part point at the tool (mm, the plate frame; with a "
+        "tool length offset, the gauge point's)"
+    )
+    margin_mm: list[float] = Field(description="the least of the legs' margins to a stroke end")
+    tilt_deg: float = Field(description="the largest tilt of the plate from home, any axis")
+    yaw_deg: float = Field(description="the largest turn of the plate about the vertical")
+
+
+@router.get(
+    "/jobs/{job_id}/toolpath", operation_id="job_toolpath", tags=["jobs"], responses=PROBLEMS
+)
+async def job_toolpath(
+    row: ROW, settings: SETTINGS, store: STORE, points: FRAMES = 4000
+) -> Toolpath:
+    """At most ``points`` evenly spaced samples of the path, first and last included: where
+    the part is at the tool (T = tip − R·p solved for p), its margin, and the plate's
+    largest tilt and turn from home over every sample (the workspace it needs)."""
+    legs = _stream(settings, row, "legs.npy")
+    poses = _stream(settings, row, "poses.npy")
+    m = await run_in_threadpool(_machine, store, row.machine)
+
+    def compute() -> Toolpath:
+        n = len(legs)
+        index = np.unique(np.linspace(0, n - 1, min(points, n)).round().astype(np.int64))
+        pose = np.column_stack([poses[c][index] for c in POSE_COLUMNS]).reshape(-1, 6)
+        lengths = np.column_stack([legs[c][index] for c in LEG_COLUMNS]).reshape(-1, 6)
+        margin = np.minimum(lengths - m.min_length, m.max_length - lengths).min(axis=1)
+        R = rotation.matrix_from_rpy(pose[:, 3:]).reshape(-1, 3, 3)
+        p = np.einsum("nji,nj->ni", R, m.tool_tip - pose[:, :3])
+        tilt, turn = 0.0, 0.0
+        for a in range(0, n, BLOCK):  # the extremes over every sample, a block at a time
+            block = np.column_stack([poses[c][a : a + BLOCK] for c in POSE_COLUMNS[3:]])
+            Rb = rotation.matrix_from_rpy(block).reshape(-1, 3, 3) @ m.home_rotation.T
+            tilt = max(tilt, float(np.degrees(np.arccos(np.clip(Rb[:, 2, 2], -1, 1))).max()))
+            turn = max(turn, float(np.abs(np.degrees(np.arctan2(Rb[:, 1, 0], Rb[:, 0, 0]))).max()))
+        return Toolpath(
+            total=n,
+            t=legs["t"][index].tolist(),
+            line=legs["line"][index].tolist(),
+            position=_rounded(p),
+            margin_mm=_rounded(margin),
+            tilt_deg=round(tilt, 6),
+            yaw_deg=round(turn, 6),
         )
 
     return await run_in_threadpool(compute)

@@ -53,6 +53,24 @@ export async function json(path, options = {}) {
   return (await call(path, options)).json();
 }
 
+/** JSON of a resource the server computes on demand: while it answers 202, ask again
+ * after its Retry-After (503, busy with others: likewise). */
+export async function computed(path, signal) {
+  for (;;) {
+    let r;
+    try {
+      r = await call(path, { signal });
+    } catch (err) {
+      if (!(err instanceof ApiError) || err.status !== 503) throw err;
+      r = null;
+    }
+    if (r && r.status !== 202) return r.json();
+    const wait = Number(r?.headers.get("Retry-After") || 2);
+    await new Promise((done) => setTimeout(done, 1000 * wait));
+    if (signal?.aborted) throw new DOMException("aborted", "AbortError");
+  }
+}
+
 /**
  * Follow a server-sent event stream (fetch, so the key header goes with it).
  * onEvent(name, data) for each event; resolves when the stream ends.

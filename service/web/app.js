@@ -1,8 +1,10 @@
 // The page: submit a program, follow its job, see where it goes wrong; jobs and machines.
 
-import { ApiError, apiKey, call, download, follow, json, setApiKey } from "./api.js";
+import { ApiError, apiKey, call, computed, download, follow, json, setApiKey } from "./api.js";
 import { LEG_COLOURS, LegPlot } from "./plot.js";
+import { ToolpathView } from "./toolpath.js";
 import { PlatformView } from "./view3d.js";
+import { WorkspaceView } from "./workspace.js";
 
 const $ = (id) => document.getElementById(id);
 const TERMINAL = ["succeeded", "limits_violated", "failed", "cancelled"];
@@ -15,6 +17,8 @@ const state = { job: null, follow: null, frames: null, spans: [], sort: { key: "
 const plot = new LegPlot($("legs-plot"), loadEnvelope, (t) => setTime(t));
 const platform = new PlatformView($("platform-view"));
 const machineView = new PlatformView($("machine-canvas"));
+const workspaceView = new WorkspaceView($("workspace-view"));
+const toolpath = new ToolpathView($("toolpath-view"));
 
 function text(el, value) { el.textContent = value; return el; }
 function el(tag, attrs = {}, ...children) {
@@ -74,6 +78,22 @@ async function showMachine(name) {
   ];
   $("machine-facts").replaceChildren(...facts.flatMap(([k, v]) => [el("dt", {}, k), el("dd", {}, v)]));
   machineView.setGeometry(geometry);
+  showWorkspace(name).catch((err) => failed(err, $("workspace-facts")));
+}
+
+async function showWorkspace(name) {
+  if (state.workspace) state.workspace.abort();
+  const ctrl = new AbortController();
+  state.workspace = ctrl;
+  workspaceView.set(null);
+  text($("workspace-facts"), "Mapping the workspace…");
+  const r = await computed(`/api/v1/machines/${encodeURIComponent(name)}/workspace`, ctrl.signal);
+  if (ctrl.signal.aborted) return;
+  workspaceView.set(r);
+  const b = r.largest_box_mm, c = r.largest_cylinder_mm;
+  text($("workspace-facts"), `${(r.volume_mm3 / 1e6).toFixed(2)} L; largest box `
+    + `${b.size.map((v) => v.toFixed(0)).join(" × ")} mm, largest cylinder Ø${(2 * c.radius).toFixed(0)} × `
+    + `${c.height.toFixed(0)} mm; dexterous volume null from a tilt of ${fmt(r.dexterous_null_tilt_deg, 2)}°.`);
 }
 
 // -- submitting -------------------------------------------------------------------
@@ -212,11 +232,31 @@ async function results(job) {
   ]);
   platform.setGeometry(geometry);
   await plot.reset(r.duration_s, state.spans);
-  state.frames = await json(`${job.links.frames}?points=600`);
+  const [frames, path] = await Promise.all([
+    json(`${job.links.frames}?points=600`), json(job.links.toolpath)]);
+  state.frames = frames;
+  toolpath.set(path, state.spans, geometry.stroke_mm);
+  envelope(job, path);
   const slider = $("replay-time");
   slider.max = String(state.frames.t.length - 1);
   slider.value = "0";
   showFrame(0);
+}
+
+/** The machinable volume's sections around the path: at every tilt and turn it makes. */
+async function envelope(job, path) {
+  const tilt = Math.min(45, Math.ceil(path.tilt_deg * 2) / 2), yaw = Math.min(45, Math.ceil(path.yaw_deg));
+  const q = new URLSearchParams({ tilt: String(tilt), yaw: String(yaw), tilt_steps: "0" });
+  text($("toolpath-note"), "Mapping the machinable volume…");
+  try {
+    const r = await computed(`/api/v1/machines/${encodeURIComponent(job.machine)}/workspace?${q}`);
+    if (state.job?.id !== job.id) return;
+    toolpath.setEnvelope(r);
+    text($("toolpath-note"), tilt || yaw ? `Sections of the points reachable at every tilt up to ${tilt}° and turn up to ±${yaw}°.`
+      : "Sections of the machinable volume at the home orientation.");
+  } catch (err) {
+    failed(err, $("toolpath-note"));
+  }
 }
 
 function showPlacement(report) {
@@ -285,6 +325,7 @@ function selectSpan(span, tr) {
   tr.setAttribute("aria-selected", "true");
   showLine(span.line);
   plot.highlight(span);
+  toolpath.select(span);
   setTime(span.t_start);
 }
 
@@ -341,6 +382,7 @@ function showFrame(k) {
   state.time = f.t[k];
   platform.show({ plate: f.plate_joints[k], margin: f.margin_mm[k] });
   plot.setCursor(f.t[k]);
+  toolpath.setTime(f.t[k]);
   $("replay-time").value = String(k);
   text($("replay-readout"), `t = ${f.t[k].toFixed(2)} s, line ${f.line[k]}`);
 }

@@ -3,6 +3,7 @@
 // frame (mm); this file only projects them, it knows no kinematics.
 
 import { prepare } from "./canvas.js";
+import { Orbit } from "./orbit.js";
 
 /** A leg's colour from its margin to the nearer stroke end (mm) and the stroke. */
 export function marginColour(margin, stroke) {
@@ -18,19 +19,14 @@ export class PlatformView {
     this.canvas = canvas;
     this.geometry = null;
     this.frame = null;
-    this.az = -0.6;
-    this.el = 0.45;
-    this.bind();
+    this.orbit = new Orbit(canvas, () => this.draw());
     new ResizeObserver(() => this.draw()).observe(canvas);
   }
 
   /** geometry: the machine's /geometry answer. */
   setGeometry(geometry) {
     this.geometry = geometry;
-    const pts = [...geometry.base_joints, ...geometry.home_plate_joints, geometry.tool_tip];
-    this.center = [0, 1, 2].map((j) => pts.reduce((s, p) => s + p[j], 0) / pts.length);
-    this.radius = Math.max(...pts.map((p) => Math.hypot(p[0] - this.center[0],
-      p[1] - this.center[1], p[2] - this.center[2])));
+    this.orbit.fit([...geometry.base_joints, ...geometry.home_plate_joints, geometry.tool_tip]);
     const lengths = geometry.home_lengths;
     this.show({
       plate: geometry.home_plate_joints,
@@ -49,47 +45,14 @@ export class PlatformView {
     this.draw();
   }
 
-  bind() {
-    const c = this.canvas;
-    let drag = null;
-    c.addEventListener("pointerdown", (e) => {
-      drag = { x: e.clientX, y: e.clientY, az: this.az, el: this.el };
-      c.setPointerCapture(e.pointerId);
-    });
-    c.addEventListener("pointermove", (e) => {
-      if (!drag) return;
-      this.az = drag.az - (e.clientX - drag.x) * 0.01;
-      this.el = Math.max(-1.4, Math.min(1.4, drag.el + (e.clientY - drag.y) * 0.01));
-      this.draw();
-    });
-    c.addEventListener("pointerup", () => { drag = null; });
-    c.addEventListener("keydown", (e) => {
-      const step = { ArrowLeft: [0.1, 0], ArrowRight: [-0.1, 0], ArrowUp: [0, 0.1], ArrowDown: [0, -0.1] }[e.key];
-      if (!step) return;
-      e.preventDefault();
-      this.az += step[0];
-      this.el = Math.max(-1.4, Math.min(1.4, this.el + step[1]));
-      this.draw();
-    });
-  }
-
   draw() {
     const drawn = prepare(this.canvas, "#f7fafc");
     if (!drawn) return;
     const { g, W, H } = drawn;
     const geo = this.geometry, fr = this.frame;
     if (!geo || !fr) return;
-    const [cx, cy, cz] = this.center;
-    const ca = Math.cos(this.az), sa = Math.sin(this.az), ce = Math.cos(this.el), se = Math.sin(this.el);
-    const D = 3.5 * this.radius;
-    const f = 0.55 * Math.min(W, H) * (D - this.radius) / this.radius;
-    const P = (p) => {
-      const x = p[0] - cx, y = p[1] - cy, z = p[2] - cz;
-      const x1 = x * ca + y * sa, y1 = -x * sa + y * ca;
-      const y2 = y1 * ce - z * se, z2 = y1 * se + z * ce;
-      const k = f / (D + y2);
-      return [W / 2 + x1 * k, H / 2 - z2 * k];
-    };
+    const P = this.orbit.projection(W, H);
+    const radius = this.orbit.radius;
     const polygon = (pts, fill, stroke) => {
       g.beginPath();
       pts.forEach((p, i) => (i ? g.lineTo(...P(p)) : g.moveTo(...P(p))));
@@ -101,7 +64,7 @@ export class PlatformView {
       g.stroke();
     };
     // base frame axes at the origin
-    const axis = this.radius * 0.35;
+    const axis = radius * 0.35;
     [["#e53e3e", [axis, 0, 0], "x"], ["#38a169", [0, axis, 0], "y"], ["#3182ce", [0, 0, axis], "z"]]
       .forEach(([col, tip, name]) => {
         g.strokeStyle = col;
@@ -125,7 +88,7 @@ export class PlatformView {
     polygon(fr.plate, "rgba(43,108,176,.35)", "#2b6cb0");
     // the fixed tool: a spindle coming down to its tip
     const tip = geo.tool_tip;
-    const top = [tip[0], tip[1], tip[2] + this.radius * 0.5];
+    const top = [tip[0], tip[1], tip[2] + radius * 0.5];
     g.strokeStyle = "#2d3748";
     g.lineWidth = 6;
     g.beginPath(); g.moveTo(...P(top)); g.lineTo(...P(tip)); g.stroke();
