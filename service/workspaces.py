@@ -3,7 +3,7 @@
 A map takes seconds, so a request never waits for one: the first asks for it and
 is told to come back (202 with Retry-After), and the map is computed in the
 background, one at a time, and kept (the most recent ``KEEP``). When ``PENDING``
-maps are already waiting, a request for another is refused for now (503).
+maps are already waiting, a request for another is refused for now (429).
 """
 
 from __future__ import annotations

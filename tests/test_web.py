@@ -185,6 +185,8 @@ EXPECTED: set[int] = set()
 def page(browser, server):
     """The page, fresh; after the test: no console errors and no request off the origin."""
     EXPECTED.clear()
+    browser.get("about:blank")  # the last page's requests still running end here, and
+    browser.get_log("browser")  # what they logged is not this test's
     _requests(browser)
     REQUESTS.clear()
     browser.set_window_size(1280, 800)
@@ -250,6 +252,14 @@ def _shot(d, name: str, css: str | None = None) -> None:
     if css:
         d.execute_script("arguments[0].scrollIntoView({block: 'start'})", _one(d, css))
     d.save_screenshot(str(ARTIFACTS / f"{name}.png"))
+
+
+def _open_job(d, server: Server, text: str, name: str) -> dict:
+    """Submit a program over the API, open its job on the page and wait for its view."""
+    job = _submit(server, text, name)
+    d.get(f"{server.url}/#job={job['id']}")
+    _wait(d, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 60)
+    return job
 
 
 def _upload(d, program: Path) -> str:
@@ -481,9 +491,7 @@ def test_progress_is_live_and_the_list_cancels(page, server, tmp_path):
 
 @needs_browser
 def test_the_plot_loads_only_envelopes_and_its_cursor_drives_the_replay(page, server):
-    job = _submit(server, DEMO.read_text(), "pocket.ngc")
-    page.get(f"{server.url}/#job={job['id']}")
-    _wait(page, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 30)
+    job = _open_job(page, server, DEMO.read_text(), "pocket.ngc")
     plot = _one(page, "[data-testid=legs-plot]")
     page.execute_script("arguments[0].scrollIntoView({block: 'center'})", plot)
     from selenium.webdriver.common.action_chains import ActionChains
@@ -576,9 +584,7 @@ def test_the_machine_view_draws_its_workspace(page, server):
 
 @needs_browser
 def test_the_toolpath_view_lights_the_selected_violation(page, server):
-    job = _submit(server, OVER, "over.ngc")
-    page.get(f"{server.url}/#job={job['id']}")
-    _wait(page, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 60)
+    job = _open_job(page, server, OVER, "over.ngc")
     view = _one(page, "[data-testid=toolpath-view]")
     page.execute_script("arguments[0].scrollIntoView({block: 'center'})", view)
     _wait(page, lambda d: view.get_attribute("data-drawn") == "true", 30)
@@ -600,9 +606,7 @@ def test_the_toolpath_view_lights_the_selected_violation(page, server):
 
 @needs_browser
 def test_labels_keyboard_and_phone_width(page, server):
-    job = _submit(server, OVER, "over.ngc")
-    page.get(f"{server.url}/#job={job['id']}")
-    _wait(page, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 30)
+    _open_job(page, server, OVER, "over.ngc")
     unnamed = page.execute_script(
         """return [...document.querySelectorAll('input, select, button, canvas, textarea')]
           .filter(e => !e.closest('[hidden]'))

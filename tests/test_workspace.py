@@ -367,3 +367,11 @@ def test_sections_are_merlets_intersection_of_annuli(opened, stroke_only):
             ends = sorted(v for iv in keep for v in iv)
             assert len(ends) == len(row["x"]), (z, y, ends, row["x"])
             np.testing.assert_allclose(row["x"], ends, atol=TOL)
+
+
+def test_a_turn_that_leaves_nothing_is_null_from_no_tilt(paper):
+    w = workspace(paper, np.array([10.0, -20.0, 30.0]), cells=40, yaw_deg=45.0, tilt_steps=3)
+    assert w.volume > 0
+    d = w.as_dict()
+    assert d["dexterous"] == [{"tilt_deg": 0.0, "volume_mm3": 0.0}]
+    assert d["dexterous_null_tilt_deg"] == 0.0

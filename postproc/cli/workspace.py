@@ -17,6 +17,9 @@ from ..errors import InputError
 from ..workspace import CELLS, TILT_STEPS, TOLERANCE, workspace
 from ..workspace.mesh import write_stl
 
+MAX_CELLS = 250
+"""The finest grid: memory grows as its cube (some 1.5 GB at 250 on a cube-shaped volume)."""
+
 
 def register_workspace(sub: argparse._SubParsersAction) -> None:
     """Adds ``hexapod workspace``."""
@@ -92,8 +95,8 @@ def run_workspace(args: argparse.Namespace) -> int:
         raise InputError(
             f"--tolerance: {args.tolerance:g} must be a positive number of mm", "--tolerance"
         )
-    if not 8 <= args.cells <= 1000:
-        raise InputError(f"--cells: {args.cells} is outside 8..1000", "--cells")
+    if not 8 <= args.cells <= MAX_CELLS:
+        raise InputError(f"--cells: {args.cells} is outside 8..{MAX_CELLS}", "--cells")
     if not 0 <= args.tilt_steps <= 200:
         raise InputError(f"--tilt-steps: {args.tilt_steps} is outside 0..200", "--tilt-steps")
     if not (0 <= args.yaw <= 180):

@@ -106,6 +106,8 @@ def curve(
 
     null, last, counted = null_tilt(evaluator, grid, inside0, tolerance)
     evaluations += counted
+    if null == 0.0:
+        return Dexterous(np.zeros(1), np.zeros(1), 0.0, last, evaluations)
     tilts = np.linspace(0.0, null, steps + 1)
     volumes = np.zeros(len(tilts))
     inside = inside0.copy()
@@ -159,7 +161,10 @@ def null_tilt(
         counted += ev.counted
         return ok, best
 
-    lo, hi = 0.0, 1.0
+    ok, best = reachable(0.0)  # a turn within ±yaw alone may leave nothing
+    if not ok:
+        return 0.0, point, counted
+    lo, hi, point = 0.0, 1.0, best
     while True:
         ok, best = reachable(hi)
         if not ok:

@@ -139,9 +139,7 @@ def _box_search(cells, best):  # pragma: no cover - compiled
         acc[:, :] = cells[z0]
         for z1 in range(z0, nz):
             if z1 > z0:
-                for y in range(ny):
-                    for x in range(nx):
-                        acc[y, x] = acc[y, x] and cells[z1, y, x]
+                _narrow(acc, cells[z1])
             layers = z1 - z0 + 1
             heights[:] = 0
             found = False
@@ -236,9 +234,7 @@ def _cylinder_search(cells, best):  # pragma: no cover - compiled
         acc[:, :] = cells[z0]
         for z1 in range(z0, nz):
             if z1 > z0:
-                for y in range(ny):
-                    for x in range(nx):
-                        acc[y, x] = acc[y, x] and cells[z1, y, x]
+                _narrow(acc, cells[z1])
             _distance2(acc, big, d2)
             top, ty, tx = 0.0, 0, 0
             for y in range(ny):
@@ -251,6 +247,14 @@ def _cylinder_search(cells, best):  # pragma: no cover - compiled
             vol = math.pi * r * r * (z1 - z0 + 1)
             if vol > best[0]:
                 best[0], best[1], best[2], best[3], best[4], best[5] = vol, z0, z1, ty, tx, r
+
+
+@compiled(inline="always")
+def _narrow(acc, layer):  # pragma: no cover - compiled
+    """acc &= layer: the cells full in every layer of the run so far."""
+    for y in range(acc.shape[0]):
+        for x in range(acc.shape[1]):
+            acc[y, x] = acc[y, x] and layer[y, x]
 
 
 @compiled(inline="always")

@@ -73,7 +73,7 @@ def _orientation(text: str | None) -> tuple[float, float, float] | None:
     response_model=WorkspaceReport,
     responses={
         202: {"model": Pending, "description": "being computed: ask again after Retry-After"},
-        **problems(401, 404, 422, 500, 503),
+        **problems(401, 404, 422, 429, 500),
     },
 )
 async def machine_workspace(
@@ -108,7 +108,7 @@ async def machine_workspace(
     got = workspaces.get(m, params)
     if got is False:
         return respond(
-            Problem(503, "other workspace maps are being computed; ask again shortly"),
+            Problem(429, "other workspace maps are waiting to be computed; ask again shortly"),
             request, {"Retry-After": str(RETRY_S)},
         )  # fmt: skip
     if got is None:

@@ -54,14 +54,14 @@ export async function json(path, options = {}) {
 }
 
 /** JSON of a resource the server computes on demand: while it answers 202, ask again
- * after its Retry-After (503, busy with others: likewise). */
+ * after its Retry-After (429, busy with others: likewise). */
 export async function computed(path, signal) {
   for (;;) {
     let r;
     try {
       r = await call(path, { signal });
     } catch (err) {
-      if (!(err instanceof ApiError) || err.status !== 503) throw err;
+      if (!(err instanceof ApiError) || err.status !== 429) throw err;
       r = null;
     }
     if (r && r.status !== 202) return r.json();
