@@ -432,6 +432,11 @@ def test_periodic_sync_from_send_periodic():
             master.bring_up()
             stats = master.stream([targets], record=True)
             actual = master.take_actual()
+        # the drives hear the last SYNC on their own notifier thread, maybe after the
+        # stream has returned: wait for it (a busy machine delays that thread)
+        heard = time.monotonic() + 10.0
+        while bank.syncs < 100 and time.monotonic() < heard:
+            time.sleep(0.01)
         assert stats.cycles == 100 and bank.syncs >= 100
         assert actual.shape == (100, 6) and np.all(np.diff(actual[:, 0]) >= 0)
         gaps = np.diff(master.sync_times)
