@@ -149,6 +149,55 @@ def test_viewing_endpoints_agree_with_the_stored_streams(server):
     )
 
 
+def test_toolpath_is_the_part_point_at_the_tool_and_the_turn_it_needs(server):
+    """The part point of each sample from its pose, solved here (p = Rᵀ(tip − T)); the
+    largest tilt and turn of a program that tilts by A and turns by C (in exact stop, so
+    that no corner blend rounds them off)."""
+    from postproc.machine.rotation import matrix_from_rpy
+
+    job = _submit(server, "G21 G90 G61\nG1 X5 Y-3 Z45 F600\nG1 A6 F600\nG1 C-9\nG1 A0 C0\nM2\n")
+    base = f"{server.url}/api/v1/jobs/{job['id']}"
+    path = httpx.get(f"{base}/toolpath", params={"points": 200}).json()
+    poses = np.load(
+        __import__("io").BytesIO(httpx.get(f"{base}/poses", params={"format": "npy"}).content)
+    )
+    m = machine_mod.load("paper")
+    idx = np.unique(np.linspace(0, len(poses) - 1, 200).round().astype(int))
+    assert path["total"] == len(poses) and np.allclose(path["t"], poses["t"][idx])
+    T = np.column_stack([poses[c][idx] for c in ("x", "y", "z")])
+    R = matrix_from_rpy(np.column_stack([poses[c][idx] for c in ("roll", "pitch", "yaw")]))
+    p = np.einsum("nji,nj->ni", R, m.tool_tip - T)
+    assert np.allclose(path["position"], p, atol=1e-3)
+    assert np.allclose(path["position"][0], [0, 0, 50]) and np.allclose(
+        path["position"][-1], [5, -3, 45], atol=1e-3
+    )
+    assert abs(path["tilt_deg"] - 6.0) < 1e-3 and abs(path["yaw_deg"] - 9.0) < 1e-3
+
+
+def test_workspace_resource_is_computed_once_and_says_when_to_come_back(server):
+    url = f"{server.url}/api/v1/machines/paper/workspace"
+    params = {"tilt_steps": "1", "tolerance": "0.5", "orientation": "0,-2,0"}
+    first = httpx.get(url, params=params)
+    assert first.status_code == 202 and int(first.headers["retry-after"]) > 0
+    assert first.json()["status"] == "computing"
+    deadline = time.monotonic() + 240
+    while (r := httpx.get(url, params=params)).status_code == 202:
+        assert time.monotonic() < deadline
+        time.sleep(0.5)
+    assert r.status_code == 200, r.text
+    report = r.json()
+    assert report["orientation_deg"] == [0.0, -2.0, 0.0] and report["tolerance_mm"] == 0.5
+    assert report["volume_mm3"] > 0 and len(report["dexterous"]) == 2
+    assert report["sections"] and all(
+        len(row["x"]) % 2 == 0 for s in report["sections"] for row in s["rows"]
+    )
+    again = httpx.get(url, params=params)  # kept: answered at once, not 202 again
+    assert again.status_code == 200 and again.json() == report
+    bad = httpx.get(url, params={"orientation": "1,2"})
+    assert bad.status_code == 422 and bad.json()["field"] == "orientation"
+    assert httpx.get(f"{server.url}/api/v1/machines/nope/workspace").status_code == 404
+
+
 # -- the page in a browser --------------------------------------------------------------
 
 
