@@ -90,12 +90,7 @@ def _grow_box(
             pts.append(_ring(lo, hi, axis, level, h))
         return bool(ev.inside(np.vstack(pts)).all())
 
-    good, bad = 0.0, h
-    while fits(bad):
-        good, bad = bad, 2 * bad
-    while bad - good > tol / 2:
-        mid = 0.5 * (good + bad)
-        good, bad = (mid, bad) if fits(mid) else (good, mid)
+    good = _grow(fits, h, tol)
     low, high = low.copy(), high.copy()
     if sign > 0:
         high[axis] += good
