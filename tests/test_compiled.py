@@ -85,3 +85,43 @@ def test_kernels_load_without_importing_scipy_linalg_and_linear_algebra_still_co
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_path, capsys):
+    """The reporter is installed once per process, by the first command run in it. A later
+    compile (another command run in-process, a library call) says so on the stderr of
+    the time, and one given a stream that has closed since neither fails nor writes."""
+    import importlib.util
+
+    from numba.core import event
+
+    from postproc.runtime import compiled as compiled_mod
+    from postproc.runtime import compiling
+
+    (tmp_path / "fresh_kernels.py").write_text(
+        "from postproc.runtime.compiled import compiled\n"
+        "@compiled()\n"
+        "def twice(x):\n"
+        "    return 2.0 * x\n"
+        "@compiled()\n"
+        "def thrice(x):\n"
+        "    return 3.0 * x\n"
+    )
+    spec = importlib.util.spec_from_file_location("fresh_kernels", tmp_path / "fresh_kernels.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)  # their cache is in tmp_path: each compiles on first call
+    closed = open(tmp_path / "old-stderr", "w")  # noqa: SIM115 - a command's stream, since closed
+    closed.close()
+    try:
+        for stream, kernel, factor in ((None, module.twice, 2.0), (closed, module.thrice, 3.0)):
+            reporter = compiling._Reporter(stream)
+            event.register("numba:compile", reporter)
+            try:
+                assert kernel(3.0) == 3.0 * factor
+            finally:
+                event.unregister("numba:compile", reporter)
+    finally:
+        compiled_mod.KERNELS.remove(module.twice)
+        compiled_mod.KERNELS.remove(module.thrice)
+    err = capsys.readouterr().err
+    assert "fresh_kernels.twice" in err and "fresh_kernels.thrice" not in err

@@ -26,8 +26,8 @@ WIDTH = 24
 class _Reporter(event.Listener):
     """Counts the cached kernels compiled in this process and draws the progress."""
 
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
+    def __init__(self, stream: TextIO | None) -> None:
+        self._stream = stream
         self.pid = os.getpid()
         self.total = 0
         self.done = 0
@@ -55,7 +55,7 @@ class _Reporter(event.Listener):
         took = time.perf_counter() - began
         if os.getpid() != self.pid:  # a worker process forked from the command's
             self._say(f"  compiled {name} ({took:.1f} s, in a worker process)\n")
-        elif self.stream.isatty():
+        elif self._tty():
             filled = WIDTH * self.done // self.total
             bar = "#" * filled + "." * (WIDTH - filled)
             self._say(f"\r  [{bar}] {self.done}/{self.total} {name} ({took:.1f} s)\033[K")
@@ -64,6 +64,19 @@ class _Reporter(event.Listener):
                 self._say("\n")
         else:
             self._say(f"  compiled {self.done}/{self.total}: {name} ({took:.1f} s)\n")
+
+    @property
+    def stream(self) -> TextIO:
+        """The stream given, else stderr as it is now (installed once per process, the
+        reporter outlives the command that installed it: a later one run in the same
+        process, or a library call, may have another)."""
+        return self._stream or sys.stderr
+
+    def _tty(self) -> bool:
+        try:
+            return self.stream.isatty()
+        except (OSError, ValueError):  # closed
+            return False
 
     def _say(self, text: str) -> None:
         try:
@@ -83,10 +96,11 @@ _reporter: _Reporter | None = None
 
 
 def report_compiling(stream: TextIO | None = None) -> None:
-    """Say on ``stream`` (stderr) each kernel this process compiles; once per process."""
+    """Say on ``stream`` (default: stderr, whichever it is at the time) each kernel this
+    process compiles; installed once per process."""
     global _reporter
     if _reporter is None:
-        _reporter = _Reporter(stream or sys.stderr)
+        _reporter = _Reporter(stream)
         event.register("numba:compile", _reporter)
 
 
