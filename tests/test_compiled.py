@@ -112,6 +112,9 @@ def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_p
     spec.loader.exec_module(module)  # their cache is in tmp_path: each compiles on first call
     closed = open(tmp_path / "old-stderr", "w")  # noqa: SIM115 - a command's stream, since closed
     closed.close()
+    installed = compiling._reporter  # a command run earlier in this process installed one
+    if installed is not None:
+        event.unregister("numba:compile", installed)
     try:
         for stream, kernel, factor in ((None, module.twice, 2.0), (closed, module.thrice, 3.0)):
             reporter = compiling._Reporter(stream)
@@ -123,5 +126,7 @@ def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_p
     finally:
         compiled_mod.KERNELS.remove(module.twice)
         compiled_mod.KERNELS.remove(module.thrice)
+        if installed is not None:
+            event.register("numba:compile", installed)
     err = capsys.readouterr().err
     assert "fresh_kernels.twice" in err and "fresh_kernels.thrice" not in err
