@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from ..machine import Machine
 from ..machine.rotation import matrix_from_rpy, rpy_from_matrix
-from .grid import Grid, chord_volume, crossings
+from .grid import Grid, central, chord_volume, crossings
 from .margins import Evaluator, Limits, Orientations
 
 AZIMUTHS = 24
@@ -120,9 +120,7 @@ def curve(
         ev_new = evaluator(new)
         idx = np.flatnonzero(inside.ravel())
         keep = ev_new.inside(grid.nodes_at(idx))
-        flat = inside.ravel()
-        flat[idx[~keep]] = False
-        inside = flat.reshape(grid.shape)
+        inside.reshape(-1)[idx[~keep]] = False  # (a view: the copy is contiguous)
         evaluations += ev_new.counted
         if inside.any():
             ev_all = evaluator(done)
@@ -143,7 +141,7 @@ def null_tilt(
     the evaluations spent."""
     counted = 0
     candidates = grid.nodes_at(np.flatnonzero(inside0.ravel()))
-    point = candidates[np.argmin(np.abs(candidates - candidates.mean(axis=0)).sum(axis=1))]
+    point = central(candidates)
 
     def reachable(theta: float) -> tuple[bool, NDArray[np.float64]]:
         """Whether the set at theta holds a point: the most interior point searched from
@@ -157,7 +155,7 @@ def null_tilt(
             ok = len(found) > 0
             if ok:
                 candidates = found
-                best = found[np.argmin(np.abs(found - found.mean(axis=0)).sum(axis=1))]
+                best = central(found)
         counted += ev.counted
         return ok, best
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .grid import FINER, Grid, bisect
+from .grid import FINER, Grid, bisect, central
 from .margins import Evaluator
 
 FACES = ("-x", "+x", "-y", "+y", "-z", "+z")
@@ -43,7 +43,7 @@ def extremes(
         sign = 1.0 if face[0] == "+" else -1.0
         key = sign * nodes[:, axis]
         best = nodes[key == key.max()]
-        start = grid.origin + grid.h * best[np.argmin(np.abs(best - best.mean(axis=0)).sum(axis=1))]
+        start = grid.origin + grid.h * central(best)
         out[face] = _search(ev, grid.h, start, axis, sign, tolerance)
     return out
 
@@ -65,7 +65,7 @@ def _search(
         while True:
             outer = inner.copy()
             outer[axis] += sign * h
-            m, c, _ = ev(outer[None])
+            m, c = ev(outer[None])
             if m[0] < 0.0:
                 break
             inner = outer

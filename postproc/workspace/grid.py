@@ -54,9 +54,11 @@ class Grid:
         iz, iy, ix = np.unravel_index(flat, self.shape)
         return self.origin + self.h * np.stack([ix, iy, iz], axis=1)
 
-    @property
-    def high(self) -> NDArray[np.float64]:
-        return self.origin + self.h * (np.array(self.shape[::-1]) - 1)
+
+def central(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The point (3,) of points (m, 3) nearest their mean (city-block): where a search
+    among them starts."""
+    return points[np.argmin(np.abs(points - points.mean(axis=0)).sum(axis=1))]
 
 
 def shells_box(ev: Evaluator) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -82,7 +84,7 @@ def locate(ev: Evaluator, cells: int) -> tuple[Grid, NDArray[np.bool_], NDArray[
     hi = coarse.origin + step * k.max(axis=0)[::-1] + step
     for _ in range(8):
         grid = Grid.over(lo, hi, cells)
-        margin, code, _ = ev(grid.nodes())
+        margin, code = ev(grid.nodes())
         inside = (margin >= 0.0).reshape(grid.shape)
         grow = _touching(inside)
         if not grow.any():
@@ -104,8 +106,8 @@ def _touching(inside: NDArray[np.bool_]) -> NDArray[np.bool_]:
 
 @dataclass
 class Crossings:
-    """Boundary points where grid lines along one axis cross it: ``points`` (m, 3) within
-    the bracket ``width`` of the boundary, ``code`` (m,) the limit outside, ``entering``
+    """Boundary points where grid lines along one axis cross it: ``points`` (m, 3) within the
+    tolerance / FINER of the boundary, ``code`` (m,) the limit outside, ``entering``
     (m,) whether the line enters the workspace there (going up the axis) and ``line``
     (m,) the line's index among the grid's lines along that axis."""
 
@@ -113,7 +115,6 @@ class Crossings:
     code: NDArray[np.int64]
     entering: NDArray[np.bool_]
     line: NDArray[np.int64]
-    width: float
 
 
 def bisect(
@@ -127,7 +128,7 @@ def bisect(
     span = float(np.max(np.linalg.norm(b - a, axis=1))) if len(a) else 0.0
     while span > width:
         mid = 0.5 * (a + b)
-        margin, c, _ = ev(mid)
+        margin, c = ev(mid)
         ok = margin >= 0.0
         a[ok] = mid[ok]
         b[~ok] = mid[~ok]
@@ -161,9 +162,8 @@ def crossings(
     else:
         out_idx = np.where(entering[:, None], lo_idx, hi_idx)
         code0 = code[out_idx[:, 0], out_idx[:, 1], out_idx[:, 2]]
-    width = tolerance / FINER
-    pts, codes = bisect(ev, inner, outer, width, code0)
-    return Crossings(pts, codes, entering, li, width)
+    pts, codes = bisect(ev, inner, outer, tolerance / FINER, code0)
+    return Crossings(pts, codes, entering, li)
 
 
 def chord_volume(grid: Grid, x: Crossings) -> float:

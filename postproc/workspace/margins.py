@@ -184,8 +184,8 @@ class Evaluator:
 
     def __call__(
         self, points: NDArray[np.float64], full: bool = False
-    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
-        """Least margin (n,), its limit's code (n,) and orientation (n,) at points (n, 3).
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Least margin (n,) and its limit's code (n,) at points (n, 3).
 
         With ``full`` every orientation is evaluated and the margin is the least one.
         Else only its sign is certain: a point stops at the first orientation where it
@@ -196,7 +196,6 @@ class Evaluator:
         n = len(p)
         margin = np.empty(n)
         code = np.empty(n, dtype=np.int64)
-        which = np.empty(n, dtype=np.int64)
         m = self.machine
         parts = _split(n)
         counts = np.zeros(len(parts), dtype=np.int64)
@@ -205,7 +204,7 @@ class Evaluator:
             a, b = parts[k]
             _margins(
                 p[a:b], self.orientations.packed, m.base_joints, m.plate_axes, self._tip,
-                self._lim, _PI, _PJ, full, margin[a:b], code[a:b], which[a:b], counts[k:k + 1],
+                self._lim, _PI, _PJ, full, margin[a:b], code[a:b], counts[k:k + 1],
             )  # fmt: skip
 
         if len(parts) == 1:
@@ -213,7 +212,7 @@ class Evaluator:
         else:
             list(_pool().map(run, range(len(parts))))
         self.counted += int(counts.sum())
-        return margin, code, which
+        return margin, code
 
     def inside(self, points: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether each point (n, 3) is within every limit at every orientation."""
@@ -222,7 +221,7 @@ class Evaluator:
 
 @compiled(nogil=True, error_model="numpy")
 def _margins(
-    p, orient, base, plate_axes, tip, lim, pi, pj, full, margin, code, which, counts
+    p, orient, base, plate_axes, tip, lim, pi, pj, full, margin, code, counts
 ):  # pragma: no cover - compiled
     """The kernel of :class:`Evaluator`: the cheap limits (stroke, cones, clearance)
     first; the condition number last, and exactly only where :func:`_ratio_above`
@@ -239,7 +238,6 @@ def _margins(
         px, py, pz = p[n, 0], p[n, 1], p[n, 2]
         best = np.inf
         best_code = -1
-        best_o = -1
         for o in range(orient.shape[0]):
             evaluated += 1
             R = orient[o]
@@ -291,12 +289,12 @@ def _margins(
                     hi, lo = singular_extremes(A, JACOBI_TOL)
                     g = L * (lo / hi - inv_cond)
                     if g < m:
-                        m, mc = g, 39
+                        m, mc = g, CONDITION
             if m < best:
-                best, best_code, best_o = m, mc, o
+                best, best_code = m, mc
             if best < 0.0 and not full:
                 break
-        margin[n], code[n], which[n] = best, best_code, best_o
+        margin[n], code[n] = best, best_code
     counts[0] = evaluated
 
 

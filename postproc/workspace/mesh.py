@@ -60,16 +60,10 @@ def mesh(
     # face out: the normal points the way the surface leaves the inside
     a, b, c = vertices[tris[:, 0]], vertices[tris[:, 1]], vertices[tris[:, 2]]
     normal = np.cross(b - a, c - a)
-    toward = _outward(vertices, tris, inn, out)
+    toward = (out - inn)[tris[:, 0]]  # inside to outside, along the first corner's edge
     flip = np.einsum("ij,ij->i", normal, toward) < 0
     tris[flip] = tris[flip][:, ::-1]
     return vertices, tris
-
-
-def _outward(vertices, tris, inn, out) -> NDArray[np.float64]:
-    """For each triangle, the inside-to-outside direction of its first corner's edge."""
-    d = out - inn
-    return d[tris[:, 0]]
 
 
 @compiled(nogil=True)
