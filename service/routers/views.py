@@ -136,6 +136,20 @@ def _machine(store: Store, name: str) -> machine_mod.Machine:
         raise Problem(404, f"no machine {name!r}") from None
 
 
+def _evenly(
+    legs: NDArray, poses: NDArray, m: machine_mod.Machine, i0: int, i1: int, points: int
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """At most ``points`` evenly spaced samples of [i0, i1), first and last included: their
+    indices, poses (k, 6), leg lengths (k, 6) and each leg's margin to the nearer stroke
+    end (k, 6)."""
+    index = np.unique(
+        np.linspace(i0, i1 - 1, min(points, max(i1 - i0, 0))).round().astype(np.int64)
+    )
+    pose = np.column_stack([poses[c][index] for c in POSE_COLUMNS]).reshape(-1, 6)
+    lengths = np.column_stack([legs[c][index] for c in LEG_COLUMNS]).reshape(-1, 6)
+    return index, pose, lengths, np.minimum(lengths - m.min_length, m.max_length - lengths)
+
+
 def _rounded(a: NDArray) -> list:
     return np.round(a, DIGITS).tolist()
 
@@ -204,11 +218,7 @@ async def job_frames(
 
     def compute() -> Frames:
         i0, i1 = _range(legs["t"], t0, t1)
-        n = max(i1 - i0, 0)
-        index = np.unique(np.linspace(i0, i1 - 1, min(points, n)).round().astype(np.int64))
-        pose = np.column_stack([poses[c][index] for c in POSE_COLUMNS]).reshape(-1, 6)
-        lengths = np.column_stack([legs[c][index] for c in LEG_COLUMNS]).reshape(-1, 6)
-        margin = np.minimum(lengths - m.min_length, m.max_length - lengths)
+        index, pose, lengths, margin = _evenly(legs, poses, m, i0, i1, points)
         return Frames(
             total=len(legs),
             index=index.tolist(),
@@ -254,10 +264,8 @@ async def job_toolpath(
 
     def compute() -> Toolpath:
         n = len(legs)
-        index = np.unique(np.linspace(0, n - 1, min(points, n)).round().astype(np.int64))
-        pose = np.column_stack([poses[c][index] for c in POSE_COLUMNS]).reshape(-1, 6)
-        lengths = np.column_stack([legs[c][index] for c in LEG_COLUMNS]).reshape(-1, 6)
-        margin = np.minimum(lengths - m.min_length, m.max_length - lengths).min(axis=1)
+        index, pose, _, margin = _evenly(legs, poses, m, 0, n, points)
+        margin = margin.min(axis=1)
         R = rotation.matrix_from_rpy(pose[:, 3:]).reshape(-1, 3, 3)
         p = np.einsum("nji,nj->ni", R, m.tool_tip - pose[:, :3])
         tilt, turn = 0.0, 0.0
