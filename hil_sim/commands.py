@@ -206,7 +206,7 @@ def register_hil(sub: argparse._SubParsersAction) -> None:
         help="run the job under both loops (paper and servo): both in the report, the "
         "table and the plot",
     )
-    p.set_defaults(func=_hil)
+    p.set_defaults(func=_hil, kernels="post")
 
 
 TABLE_LINES = 8

@@ -130,3 +130,137 @@ def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_p
             event.register("numba:compile", installed)
     err = capsys.readouterr().err
     assert "fresh_kernels.twice" in err and "fresh_kernels.thrice" not in err
+
+
+def _plan_pairs(listed):
+    return sorted((key, sig) for key, sig, _seconds in listed)
+
+
+def test_the_compile_plan_is_committed_and_current(tmp_path):
+    """kernels.json lists, per group, exactly the kernels and signatures the group's
+    command compiles on a cold cache (callees included, which a warm run only loads
+    inside their callers): what a first run's helpers compile is what it needs."""
+    import json
+
+    from postproc.runtime.precompile import PLAN
+
+    committed = json.loads(PLAN.read_text())
+    for group in ("post", "workspace"):
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / group)}
+        run = subprocess.run(
+            [sys.executable, "-m", "postproc.cli.warmup", group],
+            env=env, cwd=tmp_path, capture_output=True, text=True, check=True,
+        )  # fmt: skip
+        assert _plan_pairs(json.loads(run.stdout)) == _plan_pairs(committed[group]), (
+            "run `hexapod warmup --record-kernels` and commit postproc/runtime/kernels.json"
+        )
+
+
+LOCKED = """
+import sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+from numba.core import event
+from postproc.runtime.compiled import holding
+import fresh_lock
+out = Path(sys.argv[1])
+compiles = []
+class Count(event.Listener):
+    def on_start(self, ev): pass
+    def on_end(self, ev): compiles.append(ev.data["dispatcher"].py_func.__name__)
+event.register("numba:compile", Count())
+if sys.argv[2] == "first":
+    with holding(fresh_lock.halve):
+        (out / "held").touch()
+        while not (out / "calling").exists():
+            time.sleep(0.01)
+        time.sleep(0.3)  # the second is waiting on the lock by now, or not at all
+        assert fresh_lock.halve(3.0) == 1.5
+        released = time.time()
+    print(len(compiles), released)
+else:
+    while not (out / "held").exists():
+        time.sleep(0.01)
+    called = time.time()
+    (out / "calling").touch()
+    assert fresh_lock.halve(3.0) == 1.5
+    print(len(compiles), called)
+"""
+
+
+def test_a_kernel_another_process_is_compiling_is_waited_for_and_loaded(tmp_path):
+    """Two processes needing one uncached kernel at once: the second waits on the first's
+    lock instead of compiling it too, then loads what the first saved."""
+    (tmp_path / "fresh_lock.py").write_text(
+        "from postproc.runtime.compiled import compiled\n"
+        "@compiled()\n"
+        "def halve(x):\n"
+        "    return 0.5 * x\n"
+    )
+    (tmp_path / "locked.py").write_text(LOCKED)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    pipe = subprocess.PIPE
+    procs = [
+        subprocess.Popen(
+            [sys.executable, str(tmp_path / "locked.py"), str(tmp_path), role],
+            env=env,
+            stdout=pipe,
+            stderr=pipe,
+            text=True,
+        )
+        for role in ("first", "second")
+    ]
+    (first, first_err), (second, second_err) = (p.communicate(timeout=120) for p in procs)
+    assert all(p.returncode == 0 for p in procs), first_err + second_err
+    first_compiles, released = first.split()
+    second_compiles, called = second.split()
+    assert float(called) < float(released)  # the second asked while the first held it
+    assert (int(first_compiles), int(second_compiles)) == (1, 0)
+
+
+HELPED = """
+import contextlib, os, sys
+from numba.core import event
+from postproc.cli.main import main
+from postproc.runtime.compiled import KERNELS
+mine = []
+class Count(event.Listener):
+    def on_start(self, ev): pass
+    def on_end(self, ev):
+        if os.getpid() == pid and any(ev.data["dispatcher"] is k for k in KERNELS):
+            mine.append(ev.data["dispatcher"].py_func.__name__)
+pid = os.getpid()
+event.register("numba:compile", Count())
+with contextlib.redirect_stdout(sys.stderr):
+    assert main(["post", "-o", "legs.npy"]) == 0
+print(len(mine))
+"""
+
+
+def test_a_first_run_shares_its_compiling_with_helpers_and_compiles_nothing_twice(tmp_path):
+    """A first `hexapod post` on a cold cache: helper processes compile part of the plan
+    (the command compiles fewer than all), every kernel is compiled once in all, and the
+    progress counts them all, whoever compiled them."""
+    import json
+
+    from postproc.runtime.precompile import PLAN
+
+    planned = {key.split(":")[1] for key, _, _ in json.loads(PLAN.read_text())["post"]}
+    env = {
+        **os.environ,
+        "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+        "HEXAPOD_COMPILE_HELPERS": "1",
+    }
+    run = subprocess.run(
+        [sys.executable, "-c", HELPED], env=env, cwd=tmp_path, capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+    assert f"compiling {len(planned)} kernels, once, 2 processes side by side" in run.stderr
+    compiled = [
+        line.split(": ", 1)[1].split(" (")[0].split(".")[-1]
+        for line in run.stderr.splitlines()
+        if line.startswith("  compiled ")
+    ]
+    assert sorted(compiled) == sorted(planned)  # each once, by one process or the other
+    assert 0 < int(run.stdout) < len(planned)
+    assert f"compiled {len(planned)}/{len(planned)}:" in run.stderr

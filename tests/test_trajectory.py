@@ -196,7 +196,7 @@ def test_pieces_left_to_the_axes_cannot_drive_a_leg_past_its_limits(m):
     checked = 0
     for i in np.flatnonzero(follow):
         for s in np.linspace(pc.s0[i], pc.s1[i], 9):
-            point(pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, i, s, 2, P, dP, ddP)
+            point(pc.kind, pc.length, pc.p0, pc.d, pc.arc, pc.coef, i, s, P, dP, ddP)
             leg_rates(P, dP, ddP, *args, q1, q2, J)
             v = np.linalg.norm(dP[:3])
             assert np.all(np.abs(q1) <= v * (1 + 1e-12))

@@ -25,7 +25,8 @@ from typing import Any
 
 from .. import __version__
 from ..errors import InputError, Refused
-from ..runtime.compiling import done_compiling, report_compiling
+from ..runtime import precompile
+from ..runtime.compiling import done_compiling, expect_compiling, report_compiling
 
 _NEGATIVE = re.compile(r"-\.?\d")
 """A word that starts as a negative number does (``-70,0,0``, ``-.5,1``, ``-1e3``)."""
@@ -62,6 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     hook = sys.unraisablehook
     sys.unraisablehook = _Redeliver(hook)
     try:
+        _compile_ahead(getattr(args, "kernels", None))
         return int(args.func(args) or 0)
     except InputError as exc:
         print(exc, file=sys.stderr)
@@ -80,7 +82,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
     finally:
         sys.unraisablehook = hook
+        precompile.stop()
         done_compiling()
+
+
+HELPERS = "HEXAPOD_COMPILE_HELPERS"
+"""Environment: the most helper processes a first run starts (unset: one per core)."""
+
+
+def _compile_ahead(group: str | None) -> None:
+    """On a first run of a command that plans (its kernel ``group``), start the helpers
+    that compile its kernels alongside it, and say what it is waiting for."""
+    most = _helpers_allowed()
+    left = precompile.pending(group) if group else []
+    if left:
+        helpers = precompile.helpers_for(left, most)
+        expect_compiling(left, 1 + helpers)
+        precompile.start(group, helpers)
+
+
+def _helpers_allowed() -> int | None:
+    """``HEXAPOD_COMPILE_HELPERS`` as a count (unset: no limit)."""
+    raw = os.environ.get(HELPERS)
+    if raw is None:
+        return None
+    if not raw.strip().isdigit():
+        message = f"expected a count of processes, got {raw!r}"
+        raise InputError(message, "<environment>", field=HELPERS)
+    return int(raw)
 
 
 class _Redeliver:

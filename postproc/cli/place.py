@@ -50,7 +50,7 @@ def register_place(sub: argparse._SubParsersAction) -> None:
         help="write a LinuxCNC parameter file with the fixture as the G54 offset",
     )
     p.add_argument("--report", metavar="FILE.json", help="the verifying post's full report")
-    p.set_defaults(func=run_place)
+    p.set_defaults(func=run_place, kernels="post")
 
 
 def _range(text: str | None, name: str) -> tuple[float, float] | None:

@@ -59,7 +59,7 @@ def register_post(sub: argparse._SubParsersAction) -> None:
         "beside the planner (default: 2 for programs over 256 kB on a machine with two cores "
         "or more, else 1)",
     )
-    p.set_defaults(func=run_post)
+    p.set_defaults(func=run_post, kernels="post")
 
 
 def run_post(args: argparse.Namespace) -> int:

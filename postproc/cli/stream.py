@@ -83,7 +83,7 @@ def register_stream(sub: argparse._SubParsersAction) -> None:
         help="cycle statistics and the tracking error of the drives' answers",
     )
     add_master_arguments(p)
-    p.set_defaults(func=_stream)
+    p.set_defaults(func=_stream, kernels="post")
 
 
 def node_ids(text: str) -> tuple[int, ...]:

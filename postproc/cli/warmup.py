@@ -11,12 +11,14 @@ import argparse
 import contextlib
 import multiprocessing
 import os
+import subprocess
 import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from importlib.metadata import entry_points
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,12 +33,21 @@ def register_warmup(sub: argparse._SubParsersAction) -> None:
         "so the first real job starts at once. A command that finds them missing compiles "
         "them itself, and says so.",
     )
+    p.add_argument(
+        "--record-kernels",
+        action="store_true",
+        help="instead, write postproc/runtime/kernels.json: the kernels each command group "
+        "compiles, in the order it needs them, from runs on a cold cache (for developers)",
+    )
     p.set_defaults(func=run_warmup)
 
 
 def run_warmup(args: argparse.Namespace) -> int:
     """Run each package's warm-up in its own process; say what each took."""
     from ..runtime.compiled import uncompiled
+
+    if args.record_kernels:
+        return record_kernels()
 
     targets = sorted(entry_points(group="hexapod.warmup"), key=lambda e: e.name)
     t0 = time.perf_counter()
@@ -51,6 +62,35 @@ def run_warmup(args: argparse.Namespace) -> int:
         + (f" ({left} not used by any warm-up)" if left else ""),
         file=sys.stderr,
     )
+    return 0
+
+
+GROUPS: dict[str, list[str]] = {
+    "post": ["post"],
+    "workspace": ["workspace", "-m", "paper", "--cells", "16", "--tilt-steps", "1"],
+}
+"""The command whose kernels make each group of the compile plan (``post``: the demo)."""
+
+
+def record_kernels() -> int:
+    """Write the compile plan: each group's command run in a fresh process on an empty
+    cache, listing the kernels it compiled, in order."""
+    import json
+
+    from ..runtime.precompile import PLAN
+
+    listed = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for group in GROUPS:
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / f"cache-{group}")}
+            run = subprocess.run(
+                [sys.executable, "-m", "postproc.cli.warmup", group],
+                env=env, cwd=tmp, capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            listed[group] = json.loads(run.stdout)
+            print(f"{group}: {len(listed[group])} kernels", file=sys.stderr)
+    PLAN.write_text(json.dumps(listed, indent=1) + "\n")
+    print(f"wrote {PLAN}", file=sys.stderr)
     return 0
 
 
@@ -88,3 +128,47 @@ def warm_workspace() -> None:
 
     w = workspace(machine_mod.load("paper"), cells=16, tilt_steps=1)
     w.mesh()
+
+
+def record(argv: list[str]) -> list[tuple[str, str, float]]:
+    """Run ``hexapod ARGV`` here, no helpers, and list the cached kernels it called, each
+    with its signature and compile seconds: in the order they finished compiling (on a
+    cold cache), then any it loaded (seconds 0)."""
+    import contextlib
+    import time
+
+    from numba.core import event
+
+    from .main import HELPERS, main
+
+    began: dict[int, float] = {}
+    took: dict[Any, float] = {}
+
+    class Order(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            began[id(ev.data["dispatcher"])] = time.perf_counter()
+
+        def on_end(self, ev: Any) -> None:
+            k = ev.data["dispatcher"]
+            took[k] = time.perf_counter() - began.pop(id(k))
+
+    event.register("numba:compile", Order())
+    os.environ[HELPERS] = "0"  # one process: the order and seconds of one core
+    with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
+        if main(argv) not in (0, 1):
+            raise SystemExit(f"hexapod {' '.join(argv)} failed")
+    from ..runtime.compiled import KERNELS
+
+    ordered = [k for k in took if any(k is c for c in KERNELS)]
+    ordered += [k for k in KERNELS if k.signatures and not any(k is o for o in ordered)]
+    return [
+        (f"{k.py_func.__module__}:{k.py_func.__name__}", repr(sig), round(took.get(k, 0.0), 1))
+        for k in ordered
+        for sig in k.signatures
+    ]
+
+
+if __name__ == "__main__":  # python -m postproc.cli.warmup GROUP: record one group
+    import json
+
+    json.dump(record(GROUPS[sys.argv[1]]), sys.stdout)

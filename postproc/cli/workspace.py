@@ -72,7 +72,7 @@ def register_workspace(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="draw sections and the dexterous curve")
     p.add_argument("--mesh", metavar="FILE.stl", help="write the boundary as a binary STL")
-    p.set_defaults(func=run_workspace)
+    p.set_defaults(func=run_workspace, kernels="workspace")
 
 
 def orientation_of(text: str | None, option: str = "--orientation") -> np.ndarray | None:

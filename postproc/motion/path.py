@@ -294,11 +294,16 @@ def evaluate(
     return tuple(out[: order + 1])
 
 
-@compiled(cached=False)  # callers specialise it on a literal order
-def point(kind, length, p0, d, arc, coef, i, s, order, P, dP, ddP):  # pragma: no cover
-    """P, dP/ds and (order 2) d²P/ds² of piece i at local parameter s, into P, dP, ddP (6,)."""
+@compiled()
+def point(kind, length, p0, d, arc, coef, i, s, P, dP, ddP):  # pragma: no cover - compiled
+    """P, dP/ds and d²P/ds² of piece i at local parameter s, into P, dP, ddP (6,).
+
+    Always all three, so that every caller shares one compiled body, cached once: a
+    caller passing the order it needs as a constant had a specialisation of its own
+    compiled on a first run, in each process, to save a few multiplications per point."""
     L = length[i]
     sig = s / L if L > 0.0 else 0.0
+    L1, L2 = (L, L * L) if L > 0.0 else (np.inf, np.inf)  # no extent: no derivatives
     k = kind[i]
     if k == KIND_BLEND:
         u = sig
@@ -306,17 +311,13 @@ def point(kind, length, p0, d, arc, coef, i, s, order, P, dP, ddP):  # pragma: n
             c0, c1, c2 = coef[i, 0, a], coef[i, 1, a], coef[i, 2, a]
             c3, c4, c5 = coef[i, 3, a], coef[i, 4, a], coef[i, 5, a]
             P[a] = c0 + u * (c1 + u * (c2 + u * (c3 + u * (c4 + u * c5))))
-            if order >= 1:
-                dP[a] = (c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))) / L
-            if order >= 2:
-                ddP[a] = (2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))) / (L * L)
+            dP[a] = (c1 + u * (2 * c2 + u * (3 * c3 + u * (4 * c4 + u * 5 * c5)))) / L1
+            ddP[a] = (2 * c2 + u * (6 * c3 + u * (12 * c4 + u * 20 * c5))) / L2
         return
     for a in range(6):
         P[a] = p0[i, a] + sig * d[i, a]
-        if order >= 1:
-            dP[a] = d[i, a] / L if L > 0.0 else 0.0
-        if order >= 2:
-            ddP[a] = 0.0
+        dP[a] = d[i, a] / L1
+        ddP[a] = 0.0
     if k == KIND_ARC:
         plane = int(arc[i, 0])
         ax0 = 0 if plane == 0 else (2 if plane == 1 else 1)
@@ -327,19 +328,17 @@ def point(kind, length, p0, d, arc, coef, i, s, order, P, dP, ddP):  # pragma: n
         c, sn = math.cos(th), math.sin(th)
         P[ax0] = arc[i, 1] + r * c
         P[ax1] = arc[i, 2] + r * sn
-        if order >= 1:
-            dP[ax0] = (dr * c - r * sn * sweep) / L
-            dP[ax1] = (dr * sn + r * c * sweep) / L
-        if order >= 2:
-            ddP[ax0] = (-2 * dr * sn * sweep - r * c * sweep * sweep) / (L * L)
-            ddP[ax1] = (2 * dr * c * sweep - r * sn * sweep * sweep) / (L * L)
+        dP[ax0] = (dr * c - r * sn * sweep) / L1
+        dP[ax1] = (dr * sn + r * c * sweep) / L1
+        ddP[ax0] = (-2 * dr * sn * sweep - r * c * sweep * sweep) / L2
+        ddP[ax1] = (2 * dr * c * sweep - r * sn * sweep * sweep) / L2
 
 
 @compiled()
 def _evaluate(kind, length, p0, d, arc, coef, idx, s, order, out):  # pragma: no cover
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
     for j in range(len(idx)):
-        point(kind, length, p0, d, arc, coef, idx[j], s[j], order, P, dP, ddP)
+        point(kind, length, p0, d, arc, coef, idx[j], s[j], P, dP, ddP)
         for a in range(6):
             out[0, j, a] = P[a]
         if order >= 1:

@@ -339,7 +339,7 @@ def _fill(
         tau = min(max(t - t0[i], 0.0), dur[i])
         s = max(min(sa[i] + v[i] * tau + 0.5 * acc[i] * tau * tau, sb[i]), sa[i])
         p = piece[i]
-        point(kind, length, p0, d, arc, coef, p, s, 0, P, dP, ddP)
+        point(kind, length, p0, d, arc, coef, p, s, P, dP, ddP)
         out_t[j0 + j] = t
         for a in range(6):
             out_pos[j0 + j, a] = P[a]
@@ -576,7 +576,7 @@ def _constraints(
                     dP[k], ddP[k], q1[k], q2[k] = end[0, k], end[1, k], end[2, k], end[3, k]
                     p_sum[pt, k], p_c[pt, k] = end[4, k], end[5, k]
             else:
-                point(kind, length, p0, d, arc, coef, p, s, 2, P, dP, ddP)
+                point(kind, length, p0, d, arc, coef, p, s, P, dP, ddP)
             if not watch_legs:
                 for k in range(6):
                     q1[k], q2[k] = 0.0, 0.0

@@ -10,16 +10,31 @@ function at once (each rewrites the function's index from what it read, so one
 entry can end up naming the other's code). So a cached kernel is compiled for one
 signature only; a helper that compiled callers specialise (a literal argument, a
 second array layout) is not cached itself: each caller's cache holds its code.
+
+Nor does numba stop two processes compiling the same kernel at once: on a cold
+cache a job's worker processes, a service's pool, or the processes that compile
+ahead of a first run (``precompile``) would each spend the seconds. So a cached
+kernel compiles holding a lock file beside its index: the second process waits,
+then loads what the first saved.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from numba import njit
+from numba.core import sigutils
+from numba.core.compiler_lock import global_compiler_lock
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: compiles are not serialised across processes
+    fcntl = None  # type: ignore[assignment]
 
 
 def _arraymath_without_blas_probe() -> None:
@@ -61,9 +76,66 @@ def compiled(*, cached: bool = True, **options: Any) -> Callable[[Callable], Cal
             return njit(**options)(fn)
         if options.get("inline") != "always":  # (inlined helpers compile inside callers)
             KERNELS.append(kernel)
+            kernel.compile = _Serialised(kernel, kernel.compile)
         return kernel
 
     return wrap
+
+
+class _Serialised:
+    """A cached kernel's ``compile``, holding the kernel's lock file across processes.
+
+    numba calls ``compile`` for each signature a call needs that this process has not
+    got, both from Python and while compiling a caller; the cache is consulted inside
+    it, so the process that waited loads what the other saved. numba's own lock is
+    taken first: inside one process it already serialises compiles, and the file lock
+    (held per process, see ``holding``) then only arbitrates between processes.
+    Callers are compiled before their callees' locks are taken, and calls never go
+    round in a circle, so two processes cannot wait for each other.
+    """
+
+    def __init__(self, kernel: Any, compile_: Callable[[Any], Any]) -> None:
+        self.kernel, self.compile = kernel, compile_
+
+    def __call__(self, sig: Any) -> Any:
+        args, _ = sigutils.normalize_signature(sig)
+        if tuple(args) in self.kernel.overloads:
+            return self.compile(sig)
+        with global_compiler_lock, holding(self.kernel):
+            return self.compile(sig)
+
+
+_held: dict[Path, int] = {}
+"""The lock files this process holds, with their descriptors (each taken once)."""
+
+
+@contextlib.contextmanager
+def holding(kernel: Any, wait: bool = True) -> Iterator[bool]:
+    """Hold ``kernel``'s compile lock; yields False when ``wait`` is False and another
+    process holds it, or where no lock can be kept (then nothing is serialised)."""
+    path = lock_path(kernel)
+    if fcntl is None or path in _held:
+        yield True
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError:  # a cache folder that cannot be written: nothing to guard
+        yield True
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        _held[path] = fd
+        try:
+            yield True
+        finally:
+            del _held[path]
+    finally:
+        os.close(fd)  # (releases the lock)
 
 
 KERNELS: list[Any] = []
@@ -79,3 +151,8 @@ def uncompiled() -> list[Any]:
 def _index(kernel: Any) -> Path:
     """Where numba keeps a kernel's cache index."""
     return Path(kernel._cache._cache_file._index_path)
+
+
+def lock_path(kernel: Any) -> Path:
+    """The lock file a kernel's compiles hold, beside its cache index."""
+    return _index(kernel).with_suffix(".lock")

@@ -1,11 +1,13 @@
 """What a first run waits for, said on stderr: numba compiling the kernels, one by one.
 
 A fresh install has no compiled code yet, so the first command that plans a job
-compiles its kernels (tens of seconds) before the job's first figure; a warm run
-loads them from the cache in milliseconds and says nothing. numba announces each
-compilation (its ``numba:compile`` event, never fired for a load from the cache),
-and the reporter here turns those of the cached kernels into a progress line:
-a bar redrawn in place on a terminal, a line per kernel elsewhere (logs, CI).
+compiles its kernels (seconds) before the job's first figure; a warm run loads them
+from the cache in milliseconds and says nothing. numba announces each compilation
+(its ``numba:compile`` event, never fired for a load from the cache), and the
+reporter here turns those of the cached kernels into a progress line: a bar redrawn
+in place on a terminal, a line per kernel elsewhere (logs, CI). Where helper
+processes compile ahead of the command (``precompile``), each draws the same bar,
+counting the kernels the cache holds by now, whoever compiled them.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from typing import Any, TextIO
 
 from numba.core import event
 
-from .compiled import KERNELS, uncompiled
+from .compiled import KERNELS, _index, uncompiled
 
 BANNER = "preparing the compiled planner (first run after install)"
 WIDTH = 24
@@ -33,6 +35,23 @@ class _Reporter(event.Listener):
         self.done = 0
         self.started: dict[int, float] = {}
         self.open_line = False
+        self.planned: list[Any] = []  # the uncached kernels helpers compile too
+        self.extra = 0  # kernels compiled here that were not planned
+
+    def expect(self, kernels: list[Any], processes: int) -> None:
+        """Say the banner for ``kernels``, compiled by ``processes`` processes, and
+        count the progress over them from the cache from now on."""
+        self.planned = kernels
+        self.total = len(kernels)
+        side = f", {processes} processes side by side" if processes > 1 else ""
+        self._say(f"{BANNER}: compiling {self.total} kernels, once{side}\n")
+
+    def _count(self, just: Any = None) -> int:
+        """Kernels done: planned ones the cache now holds (or ``just`` compiled here, which
+        numba saves after announcing it), and the others compiled here."""
+        if not self.planned:
+            return self.done
+        return sum(k is just or _index(k).exists() for k in self.planned) + self.extra
 
     def on_start(self, ev: Any) -> None:
         kernel = ev.data["dispatcher"]
@@ -49,21 +68,25 @@ class _Reporter(event.Listener):
         if began is None:
             return
         self.done += 1
-        self.total = max(self.total, self.done)
+        if self.planned and not any(kernel is k for k in self.planned):
+            self.extra += 1
+            self.total += 1
+        done = self._count(kernel)
+        self.total = max(self.total, done)
         module = (kernel.py_func.__module__ or "").rsplit(".", 1)[-1]
         name = f"{module}.{kernel.py_func.__name__}" if module else kernel.py_func.__name__
         took = time.perf_counter() - began
-        if os.getpid() != self.pid:  # a worker process forked from the command's
+        if os.getpid() != self.pid and not self.planned:  # a job's worker process
             self._say(f"  compiled {name} ({took:.1f} s, in a worker process)\n")
         elif self._tty():
-            filled = WIDTH * self.done // self.total
+            filled = WIDTH * done // self.total
             bar = "#" * filled + "." * (WIDTH - filled)
-            self._say(f"\r  [{bar}] {self.done}/{self.total} {name} ({took:.1f} s)\033[K")
-            self.open_line = self.done < self.total
+            self._say(f"\r  [{bar}] {done}/{self.total} {name} ({took:.1f} s)\033[K")
+            self.open_line = done < self.total
             if not self.open_line:
                 self._say("\n")
         else:
-            self._say(f"  compiled {self.done}/{self.total}: {name} ({took:.1f} s)\n")
+            self._say(f"  compiled {done}/{self.total}: {name} ({took:.1f} s)\n")
 
     @property
     def stream(self) -> TextIO:
@@ -87,9 +110,10 @@ class _Reporter(event.Listener):
 
     def close(self) -> None:
         """End a bar left open (a run that needed fewer kernels than it might have)."""
-        if self.open_line:
+        if self.open_line or (self.planned and self._tty() and self._count() < self.total):
             self._say("\n")
-            self.open_line = False
+        self.open_line = False
+        self.planned = []
 
 
 _reporter: _Reporter | None = None
@@ -102,6 +126,13 @@ def report_compiling(stream: TextIO | None = None) -> None:
     if _reporter is None:
         _reporter = _Reporter(stream)
         event.register("numba:compile", _reporter)
+
+
+def expect_compiling(kernels: list[Any], processes: int) -> None:
+    """Announce a first run's compiling of ``kernels`` by ``processes`` processes (the
+    command and its helpers) and count its progress over them."""
+    if _reporter is not None and kernels:
+        _reporter.expect(kernels, processes)
 
 
 def done_compiling() -> None:

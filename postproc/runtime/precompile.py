@@ -1,0 +1,117 @@
+"""Compiling ahead of a first run: helper processes compile the kernels a command is
+about to need while the command itself runs, so idle cores share the wait.
+
+numba compiles a kernel when it is first called, with the types of that call, so a
+fresh install's first ``hexapod post`` compiles its kernels one after another on one
+core. ``kernels.json`` (beside this module) lists, per command group, each kernel
+with the signature the group's command calls it with, in the order the command
+first needs them: ``hexapod warmup --record-kernels`` writes it from a run on a cold
+cache, and a test keeps it current. A command of a group that finds some of them
+not yet cached starts helpers that walk that list, each taking the next kernel
+nobody is compiling (the kernels' lock files, see ``compiled``), while the command
+runs as it always does: where it reaches a kernel a helper is compiling, it waits
+for it and loads what the helper saved. A kernel missing from the list (another
+signature, a newer kernel) the command compiles itself, as before.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from numba.core import types
+
+from .compiled import _index, holding
+from .processes import worker_context
+
+PLAN = Path(__file__).with_name("kernels.json")
+
+_TYPES = {name: getattr(types, name) for name in dir(types)} | {"bool": types.boolean}
+
+_helpers: list[Any] = []
+
+
+@cache
+def plan(group: str) -> list[tuple[str, str, float]]:
+    """The group's kernels (``module:function``, signature, seconds it took to compile
+    when recorded), in the order its command needs them; none for a group not listed."""
+    try:
+        listed = json.loads(PLAN.read_text())
+        return [(str(key), str(sig), float(took)) for key, sig, took in listed.get(group, [])]
+    except (OSError, ValueError, TypeError):  # none, or unreadable: compile as it goes
+        return []
+
+
+def kernel(key: str) -> Any:
+    """The kernel named ``module:function`` (its module imported)."""
+    module, _, name = key.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def pending(group: str) -> list[Any]:
+    """The group's kernels whose cache holds nothing yet."""
+    return [k for k in dict.fromkeys(kernel(e[0]) for e in plan(group)) if not cached(k)]
+
+
+def cached(k: Any) -> bool:
+    """Whether ``k``'s cache index exists (a cached kernel has one signature)."""
+    return _index(k).exists()
+
+
+def helpers_for(left: list[Any], most: int | None = None) -> int:
+    """How many helpers to start for ``left`` kernels: one per core (the command waits
+    for them much of the time), at most ``most``, never more than the kernels beside
+    the command's own."""
+    return max(0, min(len(left) - 1, cores() if most is None else most))
+
+
+def start(group: str, helpers: int) -> None:
+    """Start ``helpers`` processes compiling ``group``'s kernels ahead of the command.
+
+    numba's compiler is set up first (half a second: LLVM, and its tables of what it
+    can compile), which the command needs anyway, so that forked helpers start with
+    it instead of each repeating it."""
+    from numba.core.registry import cpu_target
+
+    cpu_target.typing_context.refresh()
+    cpu_target.target_context.refresh()
+    ctx = worker_context()
+    for _ in range(helpers):
+        p = ctx.Process(target=_help, args=(group,), name=f"precompile-{group}", daemon=True)
+        p.start()
+        _helpers.append(p)
+
+
+def stop() -> None:
+    """End the helpers still running (a command that needed fewer kernels than listed):
+    a kernel half compiled is simply not saved (numba writes its files whole)."""
+    while _helpers:
+        p = _helpers.pop()
+        if p.is_alive():
+            p.terminate()
+        p.join()
+
+
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _help(group: str) -> None:
+    """A helper: each listed kernel that nobody is compiling and the cache lacks, the
+    longest to compile first (the command itself takes them in the order it needs
+    them; a callee another process is compiling is waited for)."""
+    for key, sig, _ in sorted(plan(group), key=lambda e: -e[2]):
+        k = kernel(key)
+        if cached(k):
+            continue
+        with holding(k, wait=False) as mine:
+            if mine and not cached(k):
+                k.compile(eval(sig, _TYPES))  # a type expression from kernels.json
