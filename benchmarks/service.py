@@ -1,11 +1,14 @@
 """Job service under load: 100 concurrent submissions of a small program to a real server.
 
-Run: python benchmarks/service.py [--jobs 100] [--workers N]
+Run: python benchmarks/service.py [--jobs 100] [--workers N] [--rounds 5]
 Starts `hexapod serve` on 127.0.0.1 (ephemeral port, fresh data folder), fires
 the submissions at once, each on its own connection as 100 separate clients would,
 and prints the accepted count, the p50/p99 accept latency and the jobs completed per
 second, beside the p99 of as many concurrent GET /healthz sent the same way, before
-the submissions (idle) and after them (while the jobs run).
+the submissions (idle) and after them (while the jobs run). It does so for several
+rounds on the same server, each once the last round's jobs are done, and prints
+the median of the rounds' ratios beside the first round's: on this shared two-core
+machine one burst's p99 moved by half from one minute to the next.
 
 The load comes from a bare asyncio HTTP/1.1 client, not httpx: on this two-core
 machine httpx's own work per request was larger than the server's (100 concurrent
@@ -52,7 +55,7 @@ async def request(port: int, head: str, body: bytes = b"") -> tuple[int, bytes, 
     return int(status_line.split()[1]), rest.partition(b"\r\n\r\n")[2], time.perf_counter() - t
 
 
-async def run(url: str, n: int) -> None:
+async def run(url: str, n: int, rounds: int) -> None:
     port = int(url.rsplit(":", 1)[1])
 
     async def submit(k: int):
@@ -69,41 +72,52 @@ async def run(url: str, n: int) -> None:
         answers = await asyncio.gather(*(call(k) for k in range(n)))
         return answers, sorted(dt for _, _, dt in answers)
 
-    await burst(health)  # connections warmed, as in any later burst
-    _, idle = await burst(health)
-    t0 = time.perf_counter()
-    answers, lat = await burst(submit)
-    accepted = [json.loads(body)["id"] for status, body, _ in answers if status == 202]
-    _, busy = await burst(health)  # the same concurrency, while the jobs run
-    async with httpx.AsyncClient(base_url=url, timeout=120) as c:
-        pending = set(accepted)
-        while pending:
-            listed = (await c.get("/api/v1/jobs", params={"limit": 500})).json()["items"]
-            pending -= {
-                j["id"] for j in listed if j["status"] in ("succeeded", "limits_violated", "failed")
-            }
-            await asyncio.sleep(0.05)
-    elapsed = time.perf_counter() - t0
-
     def p(values: list[float], q: float) -> float:
         return values[min(len(values) - 1, int(q * len(values)))] * 1000
 
+    await burst(health)  # connections warmed, as in any later burst
+    ratios = []
+    for k in range(rounds):
+        _, idle = await burst(health)
+        t0 = time.perf_counter()
+        answers, lat = await burst(submit)
+        accepted = [json.loads(body)["id"] for status, body, _ in answers if status == 202]
+        _, busy = await burst(health)  # the same concurrency, while the jobs run
+        async with httpx.AsyncClient(base_url=url, timeout=120) as c:
+            left = 1
+            while left:  # queued or running, counted by the store (no job bodies)
+                left = 0
+                for status in ("queued", "running"):
+                    page = await c.get("/api/v1/jobs", params={"status": status, "limit": 1})
+                    left += page.json()["total"]
+                await asyncio.sleep(0.05)
+        elapsed = time.perf_counter() - t0
+        ratios.append(p(lat, 0.99) / p(idle, 0.99))
+        print(
+            f"round {k + 1}: accepted {len(accepted)}/{n}; accept latency p50 "
+            f"{p(lat, 0.5):.1f} ms, p99 {p(lat, 0.99):.1f} ms"
+        )
+        print(
+            f"  GET /healthz, {n} at once: p99 {p(idle, 0.99):.1f} ms idle, "
+            f"{p(busy, 0.99):.1f} ms while the jobs run; accept p99 / healthz p99 = "
+            f"{ratios[-1]:.1f}x idle, {p(lat, 0.99) / p(busy, 0.99):.1f}x busy"
+        )
+        print(
+            f"  all {len(accepted)} jobs done in {elapsed:.2f} s: "
+            f"{len(accepted) / elapsed:.1f} jobs/s"
+        )
+    median = sorted(ratios)[len(ratios) // 2]
     print(
-        f"accepted {len(accepted)}/{n}; accept latency p50 {p(lat, 0.5):.1f} ms, "
-        f"p99 {p(lat, 0.99):.1f} ms"
+        f"accept p99 / idle healthz p99: first round {ratios[0]:.1f}x, median of "
+        f"{len(ratios)} rounds {median:.1f}x (goal: at most 5x)"
     )
-    print(
-        f"GET /healthz, {n} at once: p99 {p(idle, 0.99):.1f} ms idle, "
-        f"{p(busy, 0.99):.1f} ms while the jobs run; accept p99 / healthz p99 = "
-        f"{p(lat, 0.99) / p(idle, 0.99):.1f}x idle, {p(lat, 0.99) / p(busy, 0.99):.1f}x busy"
-    )
-    print(f"all {len(accepted)} jobs done in {elapsed:.2f} s: {len(accepted) / elapsed:.1f} jobs/s")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=100)
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--rounds", type=int, default=5, help="bursts, each after the last's jobs")
     args = ap.parse_args()
     port = free_port()
     with tempfile.TemporaryDirectory() as tmp:
@@ -124,7 +138,7 @@ def main() -> None:
                     f"hexapod-post service benchmark: {args.jobs} concurrent submissions, "
                     f"python {sys.version.split()[0]}"
                 )
-                asyncio.run(run(url, args.jobs))
+                asyncio.run(run(url, args.jobs, args.rounds))
             finally:
                 proc.terminate()
                 proc.wait(15)

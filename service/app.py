@@ -9,10 +9,12 @@ docs/service.md.
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
 
 from postproc import __version__
 
@@ -40,9 +42,11 @@ def create_app(settings: Settings, start_workers: bool = True) -> FastAPI:
         app.state.intake = Intake(store, dispatcher.wake.set if dispatcher else None)
         app.state.checker = Checker(settings)
         app.state.workspaces = Workspaces()
-        await app.state.checker.start()
-        if dispatcher:
+        if dispatcher:  # its processes warm beside the checkers'
+            await asyncio.gather(app.state.checker.start(), run_in_threadpool(dispatcher.warm))
             dispatcher.start()
+        else:
+            await app.state.checker.start()
         yield
         app.state.checker.close()
         app.state.workspaces.close()

@@ -16,8 +16,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import tempfile
-import time
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing.queues import SimpleQueue
 from pathlib import Path
@@ -28,7 +27,15 @@ from postproc.errors import InputError
 from postproc.machine import Machine
 
 from .problems import Problem, from_input_error
-from .runner import PRESETS, CapExceeded, child_init, machine_of, options_of, probe_caps
+from .runner import (
+    PRESETS,
+    CapExceeded,
+    child_init,
+    machine_of,
+    options_of,
+    probe_caps,
+    wait_warm,
+)
 from .schemas import JobOptions
 from .settings import Settings
 
@@ -123,21 +130,6 @@ def _process_init(settings: Settings, warmed: SimpleQueue) -> None:
     warmed.put(os.getpid())
 
 
-def _wait_warm(warmed: SimpleQueue, started: list[Future], n: int) -> None:
-    """Wait until ``n`` processes said they are warm; raise what broke the pool if one
-    died first (its initializer failed, say), instead of waiting for ever."""
-    told = 0
-    while told < n:
-        if not warmed.empty():
-            warmed.get()
-            told += 1
-            continue
-        for fut in started:
-            if fut.done() and fut.exception() is not None:
-                raise fut.exception()
-        time.sleep(0.02)
-
-
 class Checker:
     """Where submissions are checked: a warmed process pool, or the thread pool."""
 
@@ -153,7 +145,7 @@ class Checker:
             return
         self.pool = self._new_pool()
         started = [self.pool.submit(os.getpid) for _ in range(n)]  # n at once start n processes
-        await run_in_threadpool(_wait_warm, self._warmed, started, n)
+        await run_in_threadpool(wait_warm, self._warmed, started, n)
 
     async def accept(
         self, tmp: Path, dest: Path, name: str, options: JobOptions, machine: str,

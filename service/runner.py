@@ -24,6 +24,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from postproc import machine as machine_mod
 from postproc.errors import InputError
@@ -343,6 +344,31 @@ def child_init(nice: bool = True) -> None:
     logging.basicConfig(level=logging.INFO)
 
 
+def _job_process_init(warmed: Any) -> None:
+    """A job process: set up as :func:`child_init` says, the job's kernels loaded (or
+    compiled, on a cold cache, shared with the other processes), then warm."""
+    from postproc.runtime import precompile
+
+    child_init()
+    precompile.load("post")
+    warmed.put(os.getpid())
+
+
+def wait_warm(warmed: Any, started: list[Future], n: int) -> None:
+    """Wait until ``n`` processes said they are warm; raise what broke the pool if one
+    died first (its initializer failed, say), instead of waiting for ever."""
+    told = 0
+    while told < n:
+        if not warmed.empty():
+            warmed.get()
+            told += 1
+            continue
+        for fut in started:
+            if fut.done() and fut.exception() is not None:
+                raise fut.exception()
+        time.sleep(0.02)
+
+
 def worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
@@ -364,6 +390,14 @@ class Dispatcher:
     def start(self) -> None:
         self.thread.start()
 
+    def warm(self) -> None:
+        """Start the job processes and wait until each has loaded what a job runs (the
+        pipeline's modules and compiled kernels): spawned at the first job instead, they
+        spent seconds of both cores importing beside the burst that brought it."""
+        self.pool = self._new_pool()
+        started = [self.pool.submit(os.getpid) for _ in range(self.settings.workers)]
+        wait_warm(self._warmed, started, self.settings.workers)
+
     def stop(self) -> None:
         """Stop claiming, put this dispatcher's running jobs back in the queue at once
         (the fence keeps their old attempts from writing or ending them), stop the pool."""
@@ -384,12 +418,16 @@ class Dispatcher:
         return self.thread.is_alive()
 
     def _new_pool(self) -> ProcessPoolExecutor:
+        """A pool whose processes each load the job path first and say so on ``_warmed``."""
         import multiprocessing as mp
 
+        ctx = mp.get_context("spawn")
+        self._warmed = ctx.SimpleQueue()
         return ProcessPoolExecutor(
             max_workers=self.settings.workers,
-            mp_context=mp.get_context("spawn"),
-            initializer=child_init,
+            mp_context=ctx,
+            initializer=_job_process_init,
+            initargs=(self._warmed,),
         )
 
     def _loop(self) -> None:

@@ -104,6 +104,15 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
+def load(group: str) -> None:
+    """Have every kernel of ``group`` ready in this process now (a long-lived worker
+    warming up): those nobody is compiling compiled here, the rest waited for, then
+    each loaded from the cache."""
+    _help(group)
+    for key, sig, _ in plan(group):
+        kernel(key).compile(eval(sig, _TYPES))
+
+
 def _help(group: str) -> None:
     """A helper: each listed kernel that nobody is compiling and the cache lacks, the
     longest to compile first (the command itself takes them in the order it needs
