@@ -264,3 +264,37 @@ def test_a_first_run_shares_its_compiling_with_helpers_and_compiles_nothing_twic
     assert sorted(compiled) == sorted(planned)  # each once, by one process or the other
     assert 0 < int(run.stdout) < len(planned)
     assert f"compiled {len(planned)}/{len(planned)}:" in run.stderr
+
+
+def test_a_stale_compile_plan_only_loses_the_head_start(tmp_path, monkeypatch):
+    """Entries of kernels.json that no longer resolve (a renamed kernel, a bad type) are
+    left out, and a signature the kernel no longer takes fails quietly in the helper:
+    the command compiles what it calls, as without a plan."""
+    import json
+
+    from postproc.gcode import lexer
+    from postproc.runtime import precompile
+
+    stale = tmp_path / "kernels.json"
+    stale.write_text(
+        json.dumps(
+            {
+                "post": [
+                    ["postproc.gcode.lexer:_gone", "(float64,)", 1.0],
+                    ["postproc.nowhere:_lex", "(float64,)", 1.0],
+                    ["postproc.gcode.lexer:_lex", "(NoSuchType,)", 1.0],
+                    ["postproc.gcode.lexer:_lex", "(float64, float64)", 1.0],
+                    "not an entry",
+                ]
+            }
+        )
+    )
+    monkeypatch.setattr(precompile, "PLAN", stale)
+    precompile.plan.cache_clear()
+    try:
+        entries = precompile.plan("post")
+        assert [(k, str(sig)) for k, sig, _ in entries] == [(lexer._lex, "(float64, float64)")]
+        precompile.load("post")  # the wrong signature: a typing error, swallowed
+        assert precompile.plan("workspace") == []
+    finally:
+        precompile.plan.cache_clear()

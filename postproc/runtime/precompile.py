@@ -16,16 +16,18 @@ signature, a newer kernel) the command compiles itself, as before.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
+import signal
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 from numba.core import types
 
-from .compiled import _index, holding
+from .compiled import KERNELS, _index, holding
 from .processes import worker_context
 
 PLAN = Path(__file__).with_name("kernels.json")
@@ -36,14 +38,24 @@ _helpers: list[Any] = []
 
 
 @cache
-def plan(group: str) -> list[tuple[str, str, float]]:
-    """The group's kernels (``module:function``, signature, seconds it took to compile
-    when recorded), in the order its command needs them; none for a group not listed."""
+def plan(group: str) -> list[tuple[Any, Any, float]]:
+    """The group's kernels (the kernel, its signature's types, the seconds it took to
+    compile when recorded), in the order its command needs them. An entry that no
+    longer resolves (a kernel renamed since the file was written: a test says so) is
+    left out: the command compiles what it calls either way."""
     try:
-        listed = json.loads(PLAN.read_text())
-        return [(str(key), str(sig), float(took)) for key, sig, took in listed.get(group, [])]
-    except (OSError, ValueError, TypeError):  # none, or unreadable: compile as it goes
+        listed = json.loads(PLAN.read_text()).get(group, [])
+    except (OSError, ValueError, AttributeError):  # none, or unreadable
         return []
+    entries = []
+    for entry in listed:
+        try:
+            key, sig, took = entry
+            entries.append((kernel(str(key)), eval(str(sig), _TYPES), float(took)))
+        except Exception:  # any stale or malformed entry is skipped alike
+            continue
+    # (a kernel numba cannot cache here compiles in each process: nothing to share)
+    return [e for e in entries if any(e[0] is k for k in KERNELS)]
 
 
 def kernel(key: str) -> Any:
@@ -54,7 +66,7 @@ def kernel(key: str) -> Any:
 
 def pending(group: str) -> list[Any]:
     """The group's kernels whose cache holds nothing yet."""
-    return [k for k in dict.fromkeys(kernel(e[0]) for e in plan(group)) if not cached(k)]
+    return [k for k in dict.fromkeys(e[0] for e in plan(group)) if not cached(k)]
 
 
 def cached(k: Any) -> bool:
@@ -81,7 +93,7 @@ def start(group: str, helpers: int) -> None:
     cpu_target.target_context.refresh()
     ctx = worker_context()
     for _ in range(helpers):
-        p = ctx.Process(target=_help, args=(group,), name=f"precompile-{group}", daemon=True)
+        p = ctx.Process(target=_helper, args=(group,), name=f"precompile-{group}", daemon=True)
         p.start()
         _helpers.append(p)
 
@@ -109,18 +121,32 @@ def load(group: str) -> None:
     warming up): those nobody is compiling compiled here, the rest waited for, then
     each loaded from the cache."""
     _help(group)
-    for key, sig, _ in plan(group):
-        kernel(key).compile(eval(sig, _TYPES))
+    for k, sig, _ in plan(group):
+        _compile(k, sig)
 
 
 def _help(group: str) -> None:
     """A helper: each listed kernel that nobody is compiling and the cache lacks, the
     longest to compile first (the command itself takes them in the order it needs
     them; a callee another process is compiling is waited for)."""
-    for key, sig, _ in sorted(plan(group), key=lambda e: -e[2]):
-        k = kernel(key)
+    for k, sig, _ in sorted(plan(group), key=lambda e: -e[2]):
         if cached(k):
             continue
         with holding(k, wait=False) as mine:
             if mine and not cached(k):
-                k.compile(eval(sig, _TYPES))  # a type expression from kernels.json
+                _compile(k, sig)
+
+
+def _compile(k: Any, sig: Any) -> None:
+    """Compile (or load) ``k`` for ``sig``; a signature the kernel no longer takes (a
+    plan older than the code) only loses the head start: the command compiles what it
+    calls."""
+    with contextlib.suppress(Exception):  # numba's typing errors, among others
+        k.compile(sig)
+
+
+def _helper(group: str) -> None:
+    """A helper process's life: the plan's kernels, as :func:`_help` takes them. Ctrl-C
+    is the command's to handle (it ends its helpers on its way out)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _help(group)

@@ -20,6 +20,12 @@ missing=""
 for tool in qemu-system-x86_64:qemu-system-x86 busybox:busybox-static cpio:cpio depmod:kmod candump:can-utils; do
     command -v "${tool%%:*}" >/dev/null 2>&1 || missing="$missing ${tool#*:}"
 done
+# the initramfs holds busybox alone, so it must be the static build: Debian's plain
+# busybox package (which initramfs-tools pulls in) is linked dynamically, and a guest
+# booted with it stops at once ("Failed to execute /init (error -2)")
+if command -v busybox >/dev/null 2>&1 && ldd "$(command -v busybox)" >/dev/null 2>&1; then
+    missing="$missing busybox-static"
+fi
 if [ -n "$missing" ]; then
     log "installing$missing"
     { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing >/dev/null; } \
