@@ -145,14 +145,14 @@ are compiled inside them)."""
 
 def uncompiled() -> list[Any]:
     """The kernels whose cache holds nothing yet: what a first run compiles."""
-    return [k for k in KERNELS if not _index(k).exists()]
+    return [k for k in KERNELS if not index_path(k).exists()]
 
 
-def _index(kernel: Any) -> Path:
+def index_path(kernel: Any) -> Path:
     """Where numba keeps a kernel's cache index."""
     return Path(kernel._cache._cache_file._index_path)
 
 
 def lock_path(kernel: Any) -> Path:
     """The lock file a kernel's compiles hold, beside its cache index."""
-    return _index(kernel).with_suffix(".lock")
+    return index_path(kernel).with_suffix(".lock")

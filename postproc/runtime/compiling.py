@@ -19,7 +19,7 @@ from typing import Any, TextIO
 
 from numba.core import event
 
-from .compiled import KERNELS, _index, uncompiled
+from .compiled import KERNELS, index_path, uncompiled
 
 BANNER = "preparing the compiled planner (first run after install)"
 WIDTH = 24
@@ -51,7 +51,7 @@ class _Reporter(event.Listener):
         numba saves after announcing it), and the others compiled here."""
         if not self.planned:
             return self.done
-        return sum(k is just or _index(k).exists() for k in self.planned) + self.extra
+        return sum(k is just or index_path(k).exists() for k in self.planned) + self.extra
 
     def on_start(self, ev: Any) -> None:
         kernel = ev.data["dispatcher"]

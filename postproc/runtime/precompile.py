@@ -27,7 +27,7 @@ from typing import Any
 
 from numba.core import types
 
-from .compiled import KERNELS, _index, holding
+from .compiled import KERNELS, holding, index_path
 from .processes import worker_context
 
 PLAN = Path(__file__).with_name("kernels.json")
@@ -71,7 +71,7 @@ def pending(group: str) -> list[Any]:
 
 def cached(k: Any) -> bool:
     """Whether ``k``'s cache index exists (a cached kernel has one signature)."""
-    return _index(k).exists()
+    return index_path(k).exists()
 
 
 def helpers_for(left: list[Any], most: int | None = None) -> int:
