@@ -144,8 +144,7 @@ class Checker:
             await run_in_threadpool(warm, self.settings)
             return
         self.pool = self._new_pool()
-        started = [self.pool.submit(os.getpid) for _ in range(n)]  # n at once start n processes
-        await run_in_threadpool(wait_warm, self._warmed, started, n)
+        await run_in_threadpool(wait_warm, self.pool, self._warmed, n)
 
     async def accept(
         self, tmp: Path, dest: Path, name: str, options: JobOptions, machine: str,

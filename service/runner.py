@@ -354,9 +354,11 @@ def _job_process_init(warmed: Any) -> None:
     warmed.put(os.getpid())
 
 
-def wait_warm(warmed: Any, started: list[Future], n: int) -> None:
-    """Wait until ``n`` processes said they are warm; raise what broke the pool if one
-    died first (its initializer failed, say), instead of waiting for ever."""
+def wait_warm(pool: ProcessPoolExecutor, warmed: Any, n: int) -> None:
+    """Start ``pool``'s ``n`` processes (n tasks at once start n) and wait until each
+    said on ``warmed`` it is warm; raise what broke the pool if one died first (its
+    initializer failed, say), instead of waiting for ever."""
+    started = [pool.submit(os.getpid) for _ in range(n)]
     told = 0
     while told < n:
         if not warmed.empty():
@@ -395,8 +397,7 @@ class Dispatcher:
         pipeline's modules and compiled kernels): spawned at the first job instead, they
         spent seconds of both cores importing beside the burst that brought it."""
         self.pool = self._new_pool()
-        started = [self.pool.submit(os.getpid) for _ in range(self.settings.workers)]
-        wait_warm(self._warmed, started, self.settings.workers)
+        wait_warm(self.pool, self._warmed, self.settings.workers)
 
     def stop(self) -> None:
         """Stop claiming, put this dispatcher's running jobs back in the queue at once

@@ -134,11 +134,9 @@ def record(argv: list[str]) -> list[tuple[str, str, float]]:
     """Run ``hexapod ARGV`` here, no helpers, and list the cached kernels it called, each
     with its signature and compile seconds: in the order they finished compiling (on a
     cold cache), then any it loaded (seconds 0)."""
-    import contextlib
-    import time
-
     from numba.core import event
 
+    from ..runtime.compiled import KERNELS
     from .main import HELPERS, main
 
     began: dict[int, float] = {}
@@ -157,8 +155,6 @@ def record(argv: list[str]) -> list[tuple[str, str, float]]:
     with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
         if main(argv) not in (0, 1):
             raise SystemExit(f"hexapod {' '.join(argv)} failed")
-    from ..runtime.compiled import KERNELS
-
     ordered = [k for k in took if any(k is c for c in KERNELS)]
     ordered += [k for k in KERNELS if k.signatures and not any(k is o for o in ordered)]
     return [

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import importlib
 import json
-import os
 import signal
 from functools import cache
 from pathlib import Path
@@ -28,7 +27,7 @@ from typing import Any
 from numba.core import types
 
 from .compiled import KERNELS, holding, index_path
-from .processes import worker_context
+from .processes import cores, worker_context
 
 PLAN = Path(__file__).with_name("kernels.json")
 
@@ -106,14 +105,6 @@ def stop() -> None:
         if p.is_alive():
             p.terminate()
         p.join()
-
-
-def cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
 
 
 def load(group: str) -> None:

@@ -10,8 +10,17 @@ progress bar, a service pool process), and spawns from anything else.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import threading
 from multiprocessing.context import BaseContext
+
+
+def cores() -> int:
+    """The cores this process may run on (its affinity, where the system tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def worker_context() -> BaseContext:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
@@ -35,6 +34,7 @@ from ..machine import kinematics as kin
 from ..machine.kernels import angular_row, segment_gap, singular_extremes
 from ..machine.rotation import matrix_from_rpy
 from ..runtime.compiled import compiled
+from ..runtime.processes import cores
 
 CONDITION = 39
 """The code of the condition number; the others are per leg or per pair (see :func:`name`)."""
@@ -158,7 +158,7 @@ def _pool() -> ThreadPoolExecutor:
 
 
 def _cores() -> int:
-    return max(1, min(len(os.sched_getaffinity(0)), 8))
+    return min(cores(), 8)
 
 
 def _split(n: int) -> list[tuple[int, int]]:
