@@ -320,28 +320,51 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
 
 
 def child_init(nice: bool = True) -> None:
-    """Set up a pool process: it dies with its parent (Linux), so a killed server leaves
-    no orphans; one BLAS thread, since the pool already runs one task per core; a crash
-    (a signal, not an exception) leaves every thread's stack in the server log; and a
-    job process (``nice``) runs below the server, so a burst of submissions and the API
-    stay answered while jobs fill the cores."""
+    """Set up a pool process: it exits when its parent does (:func:`exit_with_parent`),
+    so a killed server leaves no orphans; one BLAS thread, since the pool already runs
+    one task per core; a crash (a signal, not an exception) leaves every thread's stack
+    in the server log; and a job process (``nice``) runs below the server, so a burst of
+    submissions and the API stay answered while jobs fill the cores."""
     import faulthandler
 
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
     faulthandler.enable()
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    exit_with_parent()
     if nice:
         with contextlib.suppress(OSError):
             os.nice(JOB_NICENESS)
     logging.basicConfig(level=logging.INFO)
+
+
+def exit_with_parent() -> None:
+    """Exit this process as soon as the process that started it has ended, however it
+    ended (SIGKILL included), from a watching thread.
+
+    Not ``PR_SET_PDEATHSIG``: Linux sends that signal when the *thread* that forked the
+    child ends, and pools are started from the server's short-lived worker threads, so
+    their processes were killed while the server ran on.
+    """
+    import select
+
+    parent = os.getppid()
+    try:
+        fd = os.pidfd_open(parent)
+    except (AttributeError, OSError):  # not Linux 5.3+: look every half second
+        fd = None
+    if os.getppid() != parent:  # it ended before the watch began
+        os._exit(1)
+
+    def watch() -> None:
+        if fd is not None:
+            select.select([fd], [], [])  # a pidfd turns readable when its process ends
+        else:
+            while os.getppid() == parent:
+                time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _job_process_init(warmed: Any) -> None:
@@ -449,12 +472,24 @@ class Dispatcher:
             row = self.store.claim(self.worker)
             if row is None:
                 return
-            if self.pool is None:
-                self.pool = self._new_pool()
-            fut = self.pool.submit(run_job, self.settings, row.id, self.worker, row.attempts)
+            args = (run_job, self.settings, row.id, self.worker, row.attempts)
+            try:
+                fut = self._pool().submit(*args)
+            except BrokenProcessPool:  # its processes died while idle: new ones take it
+                log.error("the job processes had stopped; starting new ones for job %s", row.id)
+                broken, self.pool = self.pool, None
+                if broken is not None:
+                    broken.shutdown(wait=False, cancel_futures=True)
+                fut = self._pool().submit(*args)
             with self.lock:
                 self.inflight[row.id] = fut
             fut.add_done_callback(lambda f, job_id=row.id: self._done(job_id, f))
+
+    def _pool(self) -> ProcessPoolExecutor:
+        """The job processes, started again (from this thread) if a broken pool was let go."""
+        if self.pool is None:
+            self.pool = self._new_pool()
+        return self.pool
 
     def _done(self, job_id: str, fut: Future) -> None:
         with self.lock:

@@ -306,6 +306,7 @@ def _shot(d, name: str, css: str | None = None) -> None:
 def _open_job(d, server: Server, text: str, name: str) -> dict:
     """Submit a program over the API, open its job on the page and wait for its view."""
     job = _submit(server, text, name)
+    assert job["status"] in ("succeeded", "limits_violated"), job.get("error")
     d.get(f"{server.url}/#job={job['id']}")
     _wait(d, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 60)
     return job
@@ -319,6 +320,10 @@ def _upload(d, program: Path) -> str:
     _one(d, "[data-testid=submit]").click()
     status = _wait(d, lambda d: _ended(d))
     _wait(d, lambda d: _one(d, "#job").get_attribute("data-ready") == "true", 30)
+    if status == "failed":  # no test fails a job on purpose: say why this one did
+        job_id = d.execute_script("return location.hash.slice(5)")
+        origin = d.execute_script("return location.origin")
+        raise AssertionError(httpx.get(f"{origin}/api/v1/jobs/{job_id}").json().get("error"))
     return status
 
 
