@@ -2,11 +2,13 @@
 
 Run: python benchmarks/startup.py [--runs 3]
 Each cold run gets an empty NUMBA_CACHE_DIR, as a fresh install has; the warm runs
-reuse the cache a cold run left. Cold runs alternate between the default (helper
-processes compile alongside the command) and HEXAPOD_COMPILE_HELPERS=0 (the command
-alone), so that both meet the same load. Prints the seconds of each, the median
-first run over the median warm run (the goal: at most 6x) and each later run over
-it (at most 1.5x), and what `hexapod warmup` takes on a cold cache.
+reuse the cache a cold run left. Each round runs the default (helper processes compile
+alongside the command), then HEXAPOD_COMPILE_HELPERS=0 (the command alone), then a
+warm run, so that all three meet the same load (this machine's speed drifts by a
+third within minutes). Prints the seconds of each; the median first run over the
+median warm run (the goal: at most 6x), and the median of each first run over its
+round's warm run; each later run over the warm median (at most 1.5x); and what
+`hexapod warmup` takes on a cold cache.
 """
 
 from __future__ import annotations
@@ -43,11 +45,11 @@ def main() -> None:
     post = ["post", "-o", "legs.npy"]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        first, alone = [], []
-        for k in range(args.runs):
+        first, alone, warm = [], [], []
+        for k in range(args.runs):  # each round: a first run of each kind, then a warm run
             first.append(timed(post, out / f"cache-{k}", out))
             alone.append(timed(post, out / f"cache-alone-{k}", out, helpers="0"))
-        warm = [timed(post, out / "cache-0", out) for _ in range(args.runs)]
+            warm.append(timed(post, out / "cache-0", out))
         warmup = timed(["warmup"], out / "cache-warmup", out)
         after = timed(post, out / "cache-warmup", out)
     median = sorted(warm)[len(warm) // 2]
@@ -57,7 +59,11 @@ def main() -> None:
     print(f"hexapod post, first run on a cold cache: {', '.join(f'{t:.2f}' for t in first)} s")
     print(f"  the same with no helpers: {', '.join(f'{t:.2f}' for t in alone)} s")
     print(f"warm runs: {', '.join(f'{t:.2f}' for t in warm)} s (median {median:.2f} s)")
-    print(f"first / warm: {cold / median:.1f}x (goal: at most 6x)")
+    paired = sorted(f / w for f, w in zip(first, warm, strict=True))[len(warm) // 2]
+    print(
+        f"first / warm: {cold / median:.1f}x (goal: at most 6x); round by round, median "
+        f"{paired:.1f}x"
+    )
     print(f"  with no helpers: {single / median:.1f}x")
     print(f"later runs / warm: at most {max(warm) / median:.2f}x (goal: at most 1.5x)")
     print(f"hexapod warmup on a cold cache: {warmup:.2f} s; the post after it: {after:.2f} s")

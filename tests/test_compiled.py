@@ -298,3 +298,45 @@ def test_a_stale_compile_plan_only_loses_the_head_start(tmp_path, monkeypatch):
         assert precompile.plan("workspace") == []
     finally:
         precompile.plan.cache_clear()
+
+
+COLLECTED = """
+import gc, sys
+sys.path.insert(0, sys.argv[1])
+from numba.core import event
+from postproc.runtime.compiled import COMPILE_GC_THRESHOLD
+import fresh_gc
+seen = []
+class Threshold(event.Listener):
+    def on_start(self, ev): seen.append(gc.get_threshold())
+    def on_end(self, ev): pass
+event.register("numba:compile", Threshold())
+before = gc.get_threshold()
+assert fresh_gc.total(fresh_gc.np.arange(4.0)) == 6.0
+print(before == gc.get_threshold(), len(seen), all(t[0] == COMPILE_GC_THRESHOLD for t in seen),
+      before[1:] == seen[0][1:], before[0] < COMPILE_GC_THRESHOLD)
+"""
+
+
+def test_the_collector_runs_less_often_inside_a_compile_and_as_before_after_it(tmp_path):
+    """Inside every compile (the kernel's and those nested in it: np.empty's, say) the
+    first threshold is raised; the thresholds are as they were once it returns."""
+    (tmp_path / "fresh_gc.py").write_text(
+        "import numpy as np\n"
+        "from postproc.runtime.compiled import compiled\n"
+        "@compiled()\n"
+        "def total(x):\n"
+        "    y = np.empty(len(x))\n"
+        "    y[:] = x\n"
+        "    return y.sum()\n"
+    )
+    (tmp_path / "collected.py").write_text(COLLECTED)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    run = subprocess.run(
+        [sys.executable, str(tmp_path / "collected.py"), str(tmp_path)],
+        env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    restored, compiles, raised, rest_kept, default_lower = run.stdout.split()
+    assert int(compiles) >= 2  # the kernel and at least one nested compile
+    assert (restored, raised, rest_kept, default_lower) == ("True",) * 4

@@ -21,6 +21,7 @@ then loads what the first saved.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -101,8 +102,32 @@ class _Serialised:
         args, _ = sigutils.normalize_signature(sig)
         if tuple(args) in self.kernel.overloads:
             return self.compile(sig)
-        with global_compiler_lock, holding(self.kernel):
+        with global_compiler_lock, holding(self.kernel), fewer_collections():
             return self.compile(sig)
+
+
+COMPILE_GC_THRESHOLD = 200_000
+"""The cycle collector's first threshold while numba compiles (Python's default: 700).
+
+numba's compiler makes millions of short-lived objects, nearly all freed by reference
+counting, so the collector ran thousands of times in a first run for little: paired
+cold runs (helpers off, six pairs) took 7 % less CPU with it at this threshold, the
+same as with it off, for 15 MiB more at the peak (off: 90 MiB)."""
+
+
+@contextlib.contextmanager
+def fewer_collections() -> Iterator[None]:
+    """Run the cycle collector less often inside the outermost compile (nested ones
+    find the threshold raised already and leave it), then restore it."""
+    first, *rest = gc.get_threshold()
+    if first >= COMPILE_GC_THRESHOLD:
+        yield
+        return
+    gc.set_threshold(COMPILE_GC_THRESHOLD, *rest)
+    try:
+        yield
+    finally:
+        gc.set_threshold(first, *rest)
 
 
 _held: dict[Path, int] = {}
