@@ -156,6 +156,14 @@ def test_the_compile_plan_is_committed_and_current(tmp_path):
         )
 
 
+def _fresh(folder, name: str, body: str) -> dict[str, str]:
+    """A module ``name`` in ``folder`` whose one function (``body``) is a cached kernel,
+    and the environment giving it an empty cache there."""
+    head = "import numpy as np\nfrom postproc.runtime.compiled import compiled\n@compiled()\n"
+    (folder / f"{name}.py").write_text(head + body)
+    return {**os.environ, "NUMBA_CACHE_DIR": str(folder / "cache")}
+
+
 LOCKED = """
 import sys, time
 from pathlib import Path
@@ -191,14 +199,8 @@ else:
 def test_a_kernel_another_process_is_compiling_is_waited_for_and_loaded(tmp_path):
     """Two processes needing one uncached kernel at once: the second waits on the first's
     lock instead of compiling it too, then loads what the first saved."""
-    (tmp_path / "fresh_lock.py").write_text(
-        "from postproc.runtime.compiled import compiled\n"
-        "@compiled()\n"
-        "def halve(x):\n"
-        "    return 0.5 * x\n"
-    )
+    env = _fresh(tmp_path, "fresh_lock", "def halve(x):\n    return 0.5 * x\n")
     (tmp_path / "locked.py").write_text(LOCKED)
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     pipe = subprocess.PIPE
     procs = [
         subprocess.Popen(
@@ -321,17 +323,9 @@ print(before == gc.get_threshold(), len(seen), all(t[0] == COMPILE_GC_THRESHOLD 
 def test_the_collector_runs_less_often_inside_a_compile_and_as_before_after_it(tmp_path):
     """Inside every compile (the kernel's and those nested in it: np.empty's, say) the
     first threshold is raised; the thresholds are as they were once it returns."""
-    (tmp_path / "fresh_gc.py").write_text(
-        "import numpy as np\n"
-        "from postproc.runtime.compiled import compiled\n"
-        "@compiled()\n"
-        "def total(x):\n"
-        "    y = np.empty(len(x))\n"
-        "    y[:] = x\n"
-        "    return y.sum()\n"
-    )
+    body = "def total(x):\n    y = np.empty(len(x))\n    y[:] = x\n    return y.sum()\n"
+    env = _fresh(tmp_path, "fresh_gc", body)
     (tmp_path / "collected.py").write_text(COLLECTED)
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     run = subprocess.run(
         [sys.executable, str(tmp_path / "collected.py"), str(tmp_path)],
         env=env, capture_output=True, text=True, timeout=120,
