@@ -2,6 +2,7 @@
 
 import os
 import pickle
+import re
 import subprocess
 import sys
 
@@ -18,6 +19,23 @@ def test_a_function_numba_cannot_cache_still_compiles():
     fn = compiled()(scope["total"])
     assert fn(np.arange(5.0)) == 10.0
     assert fn.__class__.__name__ == "CPUDispatcher"
+
+
+def test_kernels_are_compiled_without_the_c_callable_wrapper_and_still_run():
+    # numba's njit builds a cfunc.* wrapper per function; ours leave it out (less to
+    # compile) and are still called from Python as before
+    from numba import njit
+
+    def total(a):
+        return a.sum()
+
+    plain, ours = njit(total), compiled(cached=False)(total)
+    assert plain(np.arange(4.0)) == ours(np.arange(4.0)) == 6.0
+    wrappers = [
+        re.findall(r'define[^\n]*@"?cfunc\.', k.overloads[k.signatures[0]].library.get_llvm_str())
+        for k in (plain, ours)
+    ]
+    assert wrappers[0] and not wrappers[1]
 
 
 SMALL = """G21 G90 G64 P0.02

@@ -66,7 +66,13 @@ _arraymath_without_blas_probe()
 
 def compiled(*, cached: bool = True, **options: Any) -> Callable[[Callable], Callable]:
     """Decorator: ``njit(**options)``, with ``cache=True`` when ``cached`` and a cache
-    location exists (``cached=False``: a helper called with several signatures)."""
+    location exists (``cached=False``: a helper called with several signatures).
+
+    Kernels are compiled without numba's C-callable wrapper (``no_cfunc_wrapper``): it
+    serves only ``cfunc``-style uses (a kernel's address, a kernel passed as a
+    first-class function), which nothing here makes, and interleaved compiles of the
+    planner's kernels took 5 % less CPU without it."""
+    options.setdefault("no_cfunc_wrapper", True)
 
     def wrap(fn: Callable) -> Callable:
         if not cached:
