@@ -8,7 +8,9 @@ second, beside the p99 of as many concurrent GET /healthz sent the same way, bef
 the submissions (idle) and after them (while the jobs run). It does so for several
 rounds on the same server, each once the last round's jobs are done, and prints
 the median of the rounds' ratios beside the first round's: on this shared two-core
-machine one burst's p99 moved by half from one minute to the next.
+machine one burst's p99 moved by half from one minute to the next. Last, the CPU a
+job's claim takes in the server process (its dispatcher claims every job there,
+beside the requests), over 500 claims on SQLite.
 
 The load comes from a bare asyncio HTTP/1.1 client, not httpx: on this two-core
 machine httpx's own work per request was larger than the server's (100 concurrent
@@ -113,6 +115,32 @@ async def run(url: str, n: int, rounds: int) -> None:
     )
 
 
+CLAIMS = """
+import sys, tempfile, time
+from service.store import Store
+n = int(sys.argv[1])
+with tempfile.TemporaryDirectory() as tmp:
+    store = Store(f"sqlite:///{tmp}/jobs.sqlite")
+    job = dict(machine="paper", program_name="p.ngc", program_size=1, program_lines=1, options={})
+    store.create_jobs([job] * n)
+    cpu, wall = time.process_time(), time.perf_counter()
+    claimed = sum(store.claim("bench") is not None for _ in range(n))
+    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    store.dispose()
+print(f"job store (SQLite), {claimed} claims: {1000 * cpu / n:.3f} ms CPU, "
+      f"{1000 * wall / n:.3f} ms wall per claim")
+"""
+
+
+def claim_cost(n: int = 500) -> None:
+    """Print the CPU and wall time per claim (a fresh process, from the project's root)."""
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, "-c", CLAIMS, str(n)], cwd=root, capture_output=True, text=True
+    )
+    print(done.stdout.strip() or done.stderr.strip())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=100)
@@ -142,6 +170,7 @@ def main() -> None:
             finally:
                 proc.terminate()
                 proc.wait(15)
+    claim_cost()
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from sqlalchemy import (
     Integer,
     String,
     Text,
+    bindparam,
     create_engine,
     event,
     func,
@@ -72,6 +73,37 @@ class JobRow(Base):
     report: Mapped[dict | None] = mapped_column(JSON)
 
 
+_OLDEST = (
+    select(JobRow.id)
+    .where(JobRow.status == "queued")
+    .order_by(JobRow.created_at)
+    .limit(1)
+    .with_for_update(skip_locked=True)
+)
+"""The oldest queued job's id (locked on PostgreSQL; a job another claim holds is
+skipped)."""
+
+_TAKE = (
+    update(JobRow)
+    .where(JobRow.status == "queued")
+    .values(
+        status="running",
+        worker=bindparam("by"),
+        started_at=bindparam("at"),
+        heartbeat_at=bindparam("at"),
+        attempts=JobRow.attempts + 1,
+        progress=0.0,
+    )
+    .execution_options(synchronize_session=False)
+)
+"""A claim's update (of a job still queued), built once: a claim runs per job in the
+server's dispatcher thread, beside the requests, and building its statements took
+more of the process than the database did."""
+
+_CLAIM = _TAKE.where(JobRow.id == _OLDEST.scalar_subquery()).returning(JobRow)
+_CLAIM_ONE = _TAKE.where(JobRow.id == bindparam("job"))
+
+
 class MachineRow(Base):
     __tablename__ = "machines"
 
@@ -85,12 +117,15 @@ class Store:
 
     def __init__(self, url: str) -> None:
         self.url = url
-        self.engine: Engine = create_engine(url, future=True, pool_pre_ping=True)
+        # a server's connections can drop (PostgreSQL restarted): each is tested as it
+        # is taken; a SQLite file's cannot, and the test cost a query per session
+        ping = not url.startswith("sqlite")
+        self.engine: Engine = create_engine(url, future=True, pool_pre_ping=ping)
         self.beat_engine = self.engine
         if self.engine.dialect.name == "sqlite":
             event.listen(self.engine, "connect", _sqlite_pragmas("FULL"))
             # SQLite syncs per connection: heartbeats get connections of their own
-            self.beat_engine = create_engine(url, future=True, pool_pre_ping=True)
+            self.beat_engine = create_engine(url, future=True)
             event.listen(self.beat_engine, "connect", _sqlite_pragmas("NORMAL"))
         Base.metadata.create_all(self.engine)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
@@ -161,28 +196,16 @@ class Store:
             return list(rows), total
 
     def claim(self, worker: str) -> JobRow | None:
-        """Atomically take the oldest queued job for ``worker``."""
+        """Atomically take the oldest queued job for ``worker``: one statement where the
+        database returns what it updated, else the oldest job's id, then its update."""
+        taken = {"by": worker, "at": now()}
         with self.session() as s:
-            q = select(JobRow.id).where(JobRow.status == "queued").order_by(JobRow.created_at)
-            job_id = s.scalar(q.limit(1).with_for_update(skip_locked=True))
-            if job_id is None:
+            if self.engine.dialect.update_returning:
+                return s.scalars(_CLAIM, taken).one_or_none()
+            job_id = s.scalar(_OLDEST)  # (SQLite before 3.35)
+            if job_id is None or s.execute(_CLAIM_ONE, {**taken, "job": job_id}).rowcount != 1:
                 return None
-            t = now()
-            res = s.execute(
-                update(JobRow)
-                .where(JobRow.id == job_id, JobRow.status == "queued")
-                .values(
-                    status="running",
-                    worker=worker,
-                    started_at=t,
-                    heartbeat_at=t,
-                    attempts=JobRow.attempts + 1,
-                    progress=0.0,
-                )
-            )
-            if res.rowcount != 1:
-                return None
-        return self.get(job_id)
+            return s.get(JobRow, job_id)
 
     @staticmethod
     def _held(job_id: str, worker: str, attempt: int):

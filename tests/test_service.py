@@ -396,12 +396,18 @@ def test_only_heartbeats_commit_without_waiting_for_the_disk(tmp_path):
     store.dispose()
 
 
-def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):
+@pytest.mark.parametrize("returning", [True, False], ids=["returning", "sqlite-before-3.35"])
+def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path, returning):
     from datetime import timedelta
+
+    from sqlalchemy import event
 
     from service.store import JobRow, Store
 
     store = Store(f"sqlite:///{tmp_path / 's.sqlite'}")
+    store.engine.dialect.update_returning = returning  # as the SQLite linked in decides
+    seen: list[str] = []
+    event.listen(store.engine, "before_cursor_execute", lambda *a: seen.append(a[2]))
     job = store.create_job(
         machine="paper", program_name="p.ngc", program_size=1, program_lines=1, options={}
     )
@@ -418,6 +424,8 @@ def test_store_claims_leases_and_gives_up_after_max_attempts(tmp_path):
         assert store.requeue_stale(60.0, 3) == [job.id]
     final = store.get(job.id)
     assert final.status == "failed" and "stopped answering (3 attempts)" in final.error["detail"]
+    claims = [q for q in seen if q.startswith("UPDATE jobs SET status") and "started_at" in q]
+    assert len(claims) >= 3 and all(("RETURNING" in q) == returning for q in claims)
     assert not store.finish(job.id, "w3", 3, "succeeded")  # a late worker cannot revive it
 
 
