@@ -107,8 +107,10 @@ def _sample_pass(
     Leg by leg over the samples, so the loop vectorises.
     """
     n = f.shape[1]
-    step2 = np.zeros(n)  # squared Jacobian change from the previous sample
-    drift2 = np.zeros(n)  # squared largest plate-joint step from the previous sample
+    step2 = np.empty(n)  # squared Jacobian change from the previous sample
+    drift2 = np.empty(n)  # squared largest plate-joint step from the previous sample
+    for j in range(n):  # (zeroed here: see ``compiled`` on np.zeros in kernels)
+        step2[j], drift2[j] = 0.0, 0.0
     for i in range(6):
         Px, Py, Pz = plate[i, 0], plate[i, 1], plate[i, 2]
         Bx, By, Bz = base[i, 0], base[i, 1], base[i, 2]

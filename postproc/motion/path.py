@@ -402,7 +402,7 @@ def _deviation(coef, w, prog1, prog2, sag1, sag2, samples):  # pragma: no cover 
     that way).
     """
     m = coef.shape[0]
-    out = np.zeros(m)
+    out = np.empty(m)
     pt = np.empty(6)
     for c in range(m):
         worst = 0.0

@@ -544,15 +544,22 @@ def _constraints(
     leg_speed, leg_accel, accel, accel_rot, rapid_rot = lims[0], lims[1], lims[2], lims[3], lims[4]
     P, dP, ddP = np.empty(6), np.empty(6), np.empty(6)
     q1, q2, J = np.empty(6), np.empty(6), np.empty((6, 6))
-    R_work = np.full((9, 4), np.nan)
-    h_axis = np.array([accel, accel, accel, accel_rot, accel_rot, accel_rot])
-    h_moving = np.empty(6)
+    # (arrays filled by hand, not by np.full or np.array: see ``compiled``)
+    R_work = np.empty((9, 4))
+    for k in range(9):
+        for c in range(4):
+            R_work[k, c] = np.nan
+    h_axis, h_moving = np.empty(6), np.empty(6)
     h_row = np.empty(12)  # the limit of each row: leg k at 2k, axis k at 2k + 1
     for k in range(6):
+        h_axis[k] = accel if k < 3 else accel_rot
         h_row[2 * k], h_row[2 * k + 1] = leg_accel, h_axis[k]
     pad_a, pad_b = np.empty(12), np.empty(12)
-    ends = np.array(REACH_ENDS)
-    inner = np.array(REACH_BLEND)
+    ends, inner = np.empty(len(REACH_ENDS)), np.empty(len(REACH_BLEND))
+    for k in range(len(REACH_ENDS)):
+        ends[k] = REACH_ENDS[k]
+    for k in range(len(REACH_BLEND)):
+        inner[k] = REACH_BLEND[k]
     end = np.empty((6, 6))  # dP, ddP, q1, q2, the legs' Σ|J_j|·h_j and c at the last end
     pa, pb = np.empty((len(inner), 12)), np.empty((len(inner), 12))  # rows a·u + b·x per point
     p_sum, p_c = np.empty((len(inner), 6)), np.empty((len(inner), 6))  # the legs' bound terms

@@ -71,7 +71,12 @@ def compiled(*, cached: bool = True, **options: Any) -> Callable[[Callable], Cal
     Kernels are compiled without numba's C-callable wrapper (``no_cfunc_wrapper``): it
     serves only ``cfunc``-style uses (a kernel's address, a kernel passed as a
     first-class function), which nothing here makes, and interleaved compiles of the
-    planner's kernels took 5 % less CPU without it."""
+    planner's kernels took 5 % less CPU without it.
+
+    Kernels allocate with ``np.empty`` alone and fill what needs filling in a loop:
+    ``np.zeros``, ``np.full`` and ``np.array`` are numba functions of their own, which
+    every process compiling a kernel that calls one compiles again (0.1-0.35 s each,
+    never cached on disk), and a first run compiles in three processes."""
     options.setdefault("no_cfunc_wrapper", True)
 
     def wrap(fn: Callable) -> Callable:
