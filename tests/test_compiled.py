@@ -105,6 +105,35 @@ def test_kernels_load_without_importing_scipy_linalg_and_linear_algebra_still_co
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
 
 
+def test_compile_flags_hash_and_compare_as_numba_reads_them():
+    """The flags' quicker values, hash and equality (``_flags_compared_directly``) are in
+    use and agree with a plain reading through numba's own per-option properties: for
+    flags at their defaults, set, set to a default, copied, and of another class."""
+    from numba.core.compiler import Flags
+    from numba.core.targetconfig import Option, TargetConfig
+
+    assert "_flags_compared_directly" in TargetConfig.values.__qualname__
+
+    class Other(TargetConfig):
+        nrt = Option(type=bool, default=True, doc="same name, other default")
+
+    def plain(f):
+        return {k: getattr(f, k) for k in f.options}
+
+    at_default, set_, to_default, other = Flags(), Flags(), Flags(), Other()
+    set_.nrt, set_.error_model, set_.boundscheck = True, "numpy", True
+    to_default.nrt = Flags.options["nrt"].default
+    copied = set_.copy()
+    every = [at_default, set_, to_default, copied, other, Other(copy_from=other)]
+    for f in every:
+        assert f.values() == plain(f)
+        assert hash(f) == hash(tuple(sorted(plain(f))))
+        for g in every:
+            assert (f == g) == (plain(f) == plain(g)), (f, g)
+    assert to_default == at_default and copied == set_ and set_ != at_default
+    assert at_default != 1 and set_.values()["error_model"] == "numpy"
+
+
 def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_path, capsys):
     """The reporter is installed once per process, by the first command run in it. A later
     compile (another command run in-process, a library call) says so on the stderr of
