@@ -134,6 +134,48 @@ def test_compile_flags_hash_and_compare_as_numba_reads_them():
     assert at_default != 1 and set_.values()["error_model"] == "numpy"
 
 
+def test_operators_are_typed_as_numba_types_them_scalar_or_array():
+    """The binary operators' array rule answers early for scalar operands
+    (``_scalar_operators_skip_array_rules``), and as numba's rule does for every kind
+    of operand: the rule as numba writes it is rebuilt here from its base class. A
+    kernel mixing scalar and array arithmetic agrees with numpy."""
+    import operator
+
+    from numba import njit
+    from numba.core import types
+    from numba.core.errors import TypingError
+    from numba.core.registry import cpu_target
+    from numba.core.typing.npydecl import Numpy_rules_ufunc, NumpyRulesArrayOperator
+
+    assert "_scalar_operators_skip_array_rules" in NumpyRulesArrayOperator.generic.__qualname__
+
+    def numbas_rule(rule, args):
+        try:
+            sig = Numpy_rules_ufunc.generic(rule, args, {})
+        except TypingError:
+            return None
+        if sig is None or not any(isinstance(a, types.ArrayCompatible) for a in sig.args):
+            return None
+        return sig
+
+    vec = types.Array(types.float64, 1, "C")
+    kinds = [types.float64, types.int64, types.boolean, vec, types.Optional(vec)]
+    kinds += [types.Array(types.int64, 2, "A"), types.Bytes(types.uint8, 1, "C")]
+    kinds += [types.UniTuple(types.float64, 2)]
+    rules = {vars(c).get("key"): c for c in NumpyRulesArrayOperator.__subclasses__()}
+    typing = cpu_target.typing_context
+    for op in (operator.add, operator.mul, operator.truediv, operator.lt, operator.pow):
+        rule = rules[op](typing)
+        for a in kinds:
+            for b in kinds:
+                assert rule.generic((a, b), {}) == numbas_rule(rule, (a, b)), (op, a, b)
+    assert rules[operator.add](typing).generic((vec, types.float64), {}) is not None
+
+    f = njit(lambda a, x: (a + x) * 2.0 - (x < 3.0) + a * a / (x + 1.0))
+    a = np.linspace(-2.0, 2.0, 7)
+    assert np.array_equal(f(a, 1.5), (a + 1.5) * 2.0 - (1.5 < 3.0) + a * a / (1.5 + 1.0))
+
+
 def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_path, capsys):
     """The reporter is installed once per process, by the first command run in it. A later
     compile (another command run in-process, a library call) says so on the stderr of
