@@ -274,9 +274,13 @@ def test_random_programs_of_parameters_and_loops_match_rs274(program):
 @pytest.mark.skipif(oracle.RS274 is None, reason=oracle.SKIP_REASON)
 def test_large_angles_are_taken_as_linuxcnc_takes_them():
     """SIN, COS and TAN of angles where a double's rounding shows: rs274 takes them in
-    long double (hypothesis found COS[EXP[34.171875]] 7e-4 away when we did not)."""
+    long double (hypothesis found COS[EXP[34.171875]] 7e-4 away when we did not, and
+    TAN[ACOS[0]] at 1.6e16 against rs274's -3.99e19: at the poles and zeros the
+    double result is all rounding)."""
     program = (
         "G21\n"
+        "G0 X[TAN[90] / 10 ** 16] Y[1 / COS[90] / 10 ** 16] Z[TAN[ACOS[0]] / 10 ** 16]\n"
+        "G0 X[TAN[-270] / 10 ** 16] Y[1 / SIN[180] / 10 ** 16] Z[1 / COS[-450] / 10 ** 16]\n"
         "G0 X[COS[EXP[34.171875]]] Y[SIN[EXP[30.5]]] Z[TAN[10 ** 14 + 0.25]]\n"
         "G0 X[COS[123456789.125]] Y[SIN[10000.5]] Z[COS[9999.75]]\n"
         "G0 X[SIN[-[10 ** 13]]] Y[COS[-EXP[33]]] Z[SIN[0.5]]\n"

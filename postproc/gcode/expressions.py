@@ -201,19 +201,17 @@ def _combine(op: str, left: Node, right: Node, col: int | None) -> Node:
 _DEG = math.pi / 180.0
 _PI_L = np.longdouble("3.14159265358979323846264338327950288")
 """LinuxCNC's ``M_PIl``: pi in C's long double."""
-_WIDE = 1e4
-"""Degrees from which SIN, COS and TAN are taken in long double. LinuxCNC's C++ takes
-them so at any angle (``cos((v * M_PIl) / 180.0)`` calls the long double ``cosl``), and
-beyond some 10^6 degrees a double's rounding of the angle moves the result in its
-fourth decimal. Below 10^4 degrees the double result is within 4e-14 of the long
-double one, at an eighth of the cost."""
 
 
 def _trig(v: float, fast: Callable[[float], float], wide: Any) -> float:
-    """``fast`` (math's) of ``v`` degrees, or ``wide`` (numpy's long double) where the
-    angle is large enough for the two to differ (an infinity stays with math, whose
-    NaN is an error where the value is read)."""
-    if abs(v) < _WIDE or not math.isfinite(v):
+    """``wide`` (numpy's long double) of ``v`` degrees, as LinuxCNC's C++ takes it:
+    ``cos((v * M_PIl) / 180.0)`` is long double all the way through (``cosl``). In
+    double the result is as close in absolute terms below 10^4 degrees, but not near
+    the zeros of SIN and COS and the poles of TAN, where it is all there is: TAN[90]
+    is 1.6e16 in double and -3.99e19 in long double, as rs274 has it, and 1/COS[90]
+    likewise. (About 1.1 µs a call, against 0.1 µs in double.) An infinity stays
+    with math (``fast``), whose NaN is an error where the value is read."""
+    if not math.isfinite(v):
         return fast(v * _DEG)
     return float(wide((np.longdouble(v) * _PI_L) / 180))
 
