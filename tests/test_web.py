@@ -323,7 +323,10 @@ def _upload(d, program: Path) -> str:
     if status == "failed":  # no test fails a job on purpose: say why this one did
         job_id = d.execute_script("return location.hash.slice(5)")
         origin = d.execute_script("return location.origin")
-        raise AssertionError(httpx.get(f"{origin}/api/v1/jobs/{job_id}").json().get("error"))
+        key = d.execute_script("return sessionStorage.getItem('hexapod-api-key')")
+        headers = {"X-Api-Key": key} if key else {}
+        job = httpx.get(f"{origin}/api/v1/jobs/{job_id}", headers=headers).json()
+        raise AssertionError(job.get("error"))
     return status
 
 

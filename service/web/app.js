@@ -47,6 +47,9 @@ function failed(err, where) {
 
 async function loadMachines() {
   const { machines } = await json("/api/v1/machines");
+  // the key (if any) was accepted: close its panel and clear its error before the lists fill
+  $("key-panel").hidden = true;
+  text($("submit-error"), "");
   state.machines = machines;
   for (const select of [$("machine"), $("machine-view")]) {
     const keep = select.value;
@@ -505,8 +508,6 @@ async function start() {
 async function init() {
   try {
     await loadMachines();
-    $("key-panel").hidden = true;
-    text($("submit-error"), "");
     await loadJobs();
     const m = location.hash.match(/^#job=([0-9a-f]{32})$/);
     if (m) await openJob(m[1]);
