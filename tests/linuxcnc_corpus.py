@@ -1,5 +1,11 @@
-"""LinuxCNC's example and test programs (tests/corpus/linuxcnc) run through rs274 and
-through postproc.gcode, and compared.
+"""LinuxCNC's example and test programs run through rs274 and through postproc.gcode, and
+compared.
+
+The programs are read where they are, never copied into this repository: LinuxCNC's
+``nc_files/`` and ``tests/interp/`` as ``../shared/corpus/`` beside the checkout holds
+them (``linuxcnc-nc_files``, ``linuxcnc-tests-interp-all``), and the example programs
+Debian's ``linuxcnc-uspace`` installs (its ``ncfiles`` folder) for those the shared copy
+lacks. Each program is named as in LinuxCNC's tree (``nc_files/...``, ``tests/interp/...``).
 
 Each program runs from its own folder, as LinuxCNC's tests run them: with the folder's
 ``test.tbl`` as the tool table (LinuxCNC's sample table otherwise) and its ``test.ini``
@@ -21,7 +27,16 @@ from postproc.gcode.reader import Reader
 from . import gcode_compare as compare
 from . import rs274_oracle as oracle
 
-ROOT = Path(__file__).resolve().parent / "corpus" / "linuxcnc"
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "corpus"
+ROOTS = {
+    "nc_files": (SHARED / "linuxcnc-nc_files", Path("/usr/share/linuxcnc/ncfiles")),
+    "tests/interp": (SHARED / "linuxcnc-tests-interp-all",),
+}
+"""Where each of LinuxCNC's folders is read from, the first place first."""
+ABSENT = (
+    f"LinuxCNC's programs are not here: neither {SHARED} nor Debian's linuxcnc-uspace "
+    "(/usr/share/linuxcnc/ncfiles) is present"
+)
 RS274_TIMEOUT = 10.0
 """s: every program rs274 finishes takes under one; two of LinuxCNC's bug reports
 (do-while-break, oword-bug315) loop forever in the 2.9 rs274."""
@@ -49,7 +64,7 @@ KNOWN = {
     "tests/interp/g84/g19/g99/g19-g99-g84.ngc": "as g18-g98-g84",
     "tests/interp/m98m99/12-M99-endless-main-program/test.ngc": "M99 in the main program: "
     "the standalone rs274 stops there, LinuxCNC's task loops back (the program says so); "
-    "this interpreter loops, as the task does, within its block budget",
+    "this interpreter loops, as the task does, within its work budget",
     "tests/interp/unit-conversion/test.ngc": "length parameters hold machine units: inches "
     "in the standalone rs274, mm here (the program prints them)",
 }
@@ -67,9 +82,17 @@ class Outcome:
     rs274_reads: bool = False
 
 
-def programs() -> list[Path]:
-    """Every program of the corpus."""
-    return sorted(p for p in ROOT.rglob("*") if p.suffix in (".ngc", ".nc") and p.is_file())
+def programs() -> dict[str, Path]:
+    """Every program of the corpus, by its name in LinuxCNC's tree."""
+    found: dict[str, Path] = {}
+    for prefix, folders in ROOTS.items():
+        for folder in folders:
+            if not folder.is_dir():
+                continue
+            for p in folder.rglob("*"):
+                if p.suffix in (".ngc", ".nc") and p.is_file():
+                    found.setdefault(f"{prefix}/{p.relative_to(folder)}", p)
+    return dict(sorted(found.items()))
 
 
 def _tools(path: Path) -> tuple[str | None, ToolTable]:
@@ -105,16 +128,20 @@ def curve_lines(path: Path) -> frozenset[int]:
     return frozenset(found)
 
 
-def _line_text(err: GCodeError) -> str | None:
-    try:
-        return Path(err.source).read_text(errors="replace").splitlines()[err.line - 1].strip()
-    except (OSError, IndexError, TypeError):
-        return None
+def _line_text(err: GCodeError, folders: list[Path]) -> str | None:
+    """The text of the line an error names: in the program, or in a subroutine file
+    (named by its file name alone, found in the folders the program searches)."""
+    for file in [Path(err.source), *(f / err.source for f in folders)]:
+        try:
+            return file.read_text(errors="replace").splitlines()[err.line - 1].strip()
+        except (OSError, IndexError, TypeError):
+            continue
+    return None
 
 
-def run(path: Path) -> Outcome:
-    """Run one program both ways and say how they compare."""
-    rel = str(path.relative_to(ROOT))
+def run(rel: str, path: Path) -> Outcome:
+    """Run one program (``rel``, its name; ``path``, its file) both ways and say how they
+    compare."""
     tools_text, tools = _tools(path)
     ini, settings = _ini(path)
     theirs = oracle.run_program(path, tools=tools_text, ini=ini, timeout=RS274_TIMEOUT)
@@ -141,7 +168,8 @@ def run(path: Path) -> Outcome:
         return Outcome(rel, "known" if rel in KNOWN else "mismatch", f"we refuse: {error}", True)
     if error is None:
         return Outcome(rel, "mismatch", f"rs274 refuses ({theirs.error}), we read it")
-    mine = _line_text(error)
+    folders = [path.parent, *(settings.subroutine_path if settings is not None else ())]
+    mine = _line_text(error, folders)
     at_eof = theirs.error_line is None and error.message.lower().startswith(
         ("file ended", "program closed")
     )
@@ -158,7 +186,7 @@ def main() -> None:
     """Print how the corpus compares: ``python -m tests.linuxcnc_corpus``."""
     from collections import Counter
 
-    outcomes = [run(p) for p in programs()]
+    outcomes = [run(rel, p) for rel, p in programs().items()]
     counts = Counter(o.kind for o in outcomes)
     reads = [o for o in outcomes if o.rs274_reads]
     print(f"{len(outcomes)} programs; rs274 reads {len(reads)} to the end")

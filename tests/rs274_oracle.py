@@ -169,7 +169,7 @@ def read(text: str) -> list[tuple]:
             continue
         name, args = m.group(1), m.group(2)
         if name == "MESSAGE":
-            out.append(("message", None, args.strip('"')))
+            out.append(("message", None, args[1:-1]))  # rs274 quotes it: MESSAGE("text")
             continue
         nums = (
             [float(v) for v in re.findall(r"-?\d+\.\d+|-?\d+", args)] if name != "COMMENT" else []

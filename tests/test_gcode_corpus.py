@@ -10,16 +10,22 @@ import pytest
 from . import linuxcnc_corpus as corpus
 from . import rs274_oracle as oracle
 
-pytestmark = pytest.mark.skipif(oracle.RS274 is None, reason=oracle.SKIP_REASON)
-
 PROGRAMS = corpus.programs()
-outcome_of = cache(corpus.run)
-"""Each program compared once per session (the tests below share the outcomes)."""
+pytestmark = [
+    pytest.mark.skipif(oracle.RS274 is None, reason=oracle.SKIP_REASON),
+    pytest.mark.skipif(not PROGRAMS, reason=corpus.ABSENT),
+]
 
 
-@pytest.mark.parametrize("path", PROGRAMS, ids=[str(p.relative_to(corpus.ROOT)) for p in PROGRAMS])
-def test_reads_as_linuxcnc_reads(path):
-    outcome = outcome_of(path)
+@cache
+def outcome_of(rel: str):
+    """Each program compared once per session (the tests below share the outcomes)."""
+    return corpus.run(rel, PROGRAMS[rel])
+
+
+@pytest.mark.parametrize("rel", PROGRAMS)
+def test_reads_as_linuxcnc_reads(rel):
+    outcome = outcome_of(rel)
     assert outcome.kind in (
         "agree",
         "refused-alike",
@@ -33,15 +39,17 @@ def test_reads_as_linuxcnc_reads(path):
 
 
 def test_the_known_differences_are_still_differences():
-    for rel in corpus.KNOWN:
-        outcome = outcome_of(corpus.ROOT / rel)
+    present = [rel for rel in corpus.KNOWN if rel in PROGRAMS]
+    assert present, "none of the known differences' programs is here"
+    for rel in present:
+        outcome = outcome_of(rel)
         assert outcome.kind == "known", (rel, outcome.kind)
 
 
 def test_the_corpus_is_mostly_read_alike():
     """Most of what rs274 reads agrees move for move (guards against a harness that
     silently classifies everything away)."""
-    outcomes = [outcome_of(p) for p in PROGRAMS]
+    outcomes = [outcome_of(rel) for rel in PROGRAMS]
     reads = [o for o in outcomes if o.rs274_reads]
     agree = [o for o in reads if o.kind == "agree"]
     assert len(reads) >= 180 and len(agree) >= 0.9 * len(reads) - 20
