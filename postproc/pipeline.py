@@ -26,8 +26,8 @@ from .canon import Move
 from .checks.limits import Checker, Span, Stats
 from .errors import Refused
 from .gcode import GCodeWarning, ToolTable
+from .gcode.budget import MAX_WORK
 from .gcode.inifile import IniSettings
-from .gcode.interpreter import MAX_BLOCKS
 from .machine import Machine, posemap
 from .machine import kinematics as kin
 from .motion.fixture import Fixture
@@ -80,7 +80,7 @@ class Options:
     """The tool table (None: the machine file's, else none: every tool of length 0)."""
     subroutine_path: tuple[str, ...] = ()
     """Folders ``o<name> call`` looks in after the program's own, before the machine's."""
-    max_blocks: int = MAX_BLOCKS
+    max_blocks: int = MAX_WORK
     """Blocks that loops and calls may run (beyond the program's own lines)."""
     var_in: str | None = None
     """The parameter file ``parameters`` came from: what ``var_out`` lists."""
@@ -120,7 +120,8 @@ class Job:
 
     ``program`` is a path, or the program text with ``text=True``. ``progress``
     is called with the current G-code line and the planned time reached (s) after
-    every block.
+    every block; ``check`` while the program is read in this process (between chunks
+    of lines and of a loop's work), and raises to stop the job.
     """
 
     def __init__(
@@ -132,8 +133,10 @@ class Job:
         text: bool = False,
         source: str | None = None,
         progress: Callable[[int, float], None] | None = None,
+        check: Callable[[], None] | None = None,
     ) -> None:
         self.program = program
+        self.check = check
         self.text = text
         self.source = source or ("<text>" if text else str(program))
         self.machine = machine
@@ -167,7 +170,7 @@ class Job:
         self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
     ) -> Iterator[Move]:
         """The program's canonical moves from ``position`` (machine coordinates), unplaced."""
-        return self.reading.moves(position, warn)
+        return self.reading.moves(position, warn, self.check)
 
     def frames(self) -> Iterator[Frame]:
         """The checked sample stream of the whole program."""
@@ -181,7 +184,7 @@ class Job:
             if len(r.tools) < TOOLS_KEPT:
                 r.tools.append(use)
 
-        planner = Planner(m, rate_hz=self.options.rate_hz, start=self.start)
+        planner = Planner(m, rate_hz=self.options.rate_hz, start=self.start, source=self.source)
         remote = self.options.workers > 1
         checks: _Checks = _ProcessChecks(m, planner.dt) if remote else _InlineChecks(m, planner.dt)
         keep_freed_memory()
@@ -190,7 +193,9 @@ class Job:
                 self.reading, planner.limits, self.start, m, warnings.append, tool
             )
         else:
-            moves = self.reading.placed_moves(self.start, lambda w: warnings.append(str(w)), tool)
+            moves = self.reading.placed_moves(
+                self.start, lambda w: warnings.append(str(w)), tool, self.check
+            )
             path = path_blocks(moves, planner.limits, self.start, m)
         try:
             for block in planner.timed(path):

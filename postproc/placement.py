@@ -334,7 +334,7 @@ def path_samples(job: Job) -> tuple[Samples, _Carried]:
     m = job.machine
     start = posemap.home_position(m)
     carried = _Carried(job, start)
-    planner = Planner(m, rate_hz=job.options.rate_hz, start=start)
+    planner = Planner(m, rate_hz=job.options.rate_hz, start=start, source=job.source)
     red = _Reducer()
     for block in planner.samples(carried.moves()):
         tip = np.broadcast_to(m.tool_tip, (len(block.t), 3)) if block.tip is None else block.tip

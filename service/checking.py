@@ -192,6 +192,12 @@ class Checker:
         )
 
     def close(self) -> None:
-        """Stop the processes."""
+        """Stop the processes at once: a check still running is ended, not waited for
+        (its request is going away with the server)."""
         if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+            processes = list(getattr(self.pool, "_processes", {}).values())
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            for proc in processes:
+                proc.terminate()
+            for proc in processes:
+                proc.join(timeout=5)

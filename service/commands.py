@@ -22,6 +22,8 @@ MIN_LEASE_BEATS = 10
 was measured held back up to 1.8 s while the job started (its kernels compiling)."""
 
 DEFAULT_OPENAPI = Path("openapi") / "openapi.json"
+SHUTDOWN_GRACE_S = 2
+"""Seconds a request still open at SIGTERM has before it is ended."""
 
 
 def _store_args(p: argparse.ArgumentParser) -> None:
@@ -169,7 +171,15 @@ def _serve(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
+    uvicorn.run(
+        create_app(settings),
+        host=args.host,
+        port=args.port,
+        log_level="info",
+        # on SIGTERM, requests still open (a program being checked, an event stream) get
+        # this long; then they are ended, the checks with them, and the server stops
+        timeout_graceful_shutdown=SHUTDOWN_GRACE_S,
+    )
     return 0
 
 

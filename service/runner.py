@@ -20,6 +20,7 @@ import socket
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
@@ -135,6 +136,12 @@ class _Heartbeat(threading.Thread):
                 self.lost.set()
                 return
 
+    def check(self) -> None:
+        """Raise :class:`Cancelled` once the job was cancelled or taken away: the reading
+        of its program calls it as it goes, so a cancelled job stops within a beat."""
+        if self.lost.is_set():
+            raise Cancelled
+
 
 RESULTS = (("legs.npy", LEG_COLUMNS, "lengths"), ("poses.npy", POSE_COLUMNS, "pose"))
 """The sample files a job writes: name, columns, the frame's field."""
@@ -194,12 +201,18 @@ def _check_running_caps(settings: Settings, t: float, samples: int, line: int) -
 
 
 def probe_caps(
-    settings: Settings, program: Path, m: machine_mod.Machine, options: Options, source: str
+    settings: Settings,
+    program: Path,
+    m: machine_mod.Machine,
+    options: Options,
+    source: str,
+    check: Callable[[], None] | None = None,
 ) -> tuple[Job, DurationBound]:
     """The program interpreted (a G-code error is an :class:`InputError`) and its
     duration's lower bound held against the caps and the disk (:class:`CapExceeded`):
-    what a submission checks while the request waits, and a job again before it plans."""
-    probe = Job(program, m, options, source=source)
+    what a submission checks while the request waits, and a job again before it plans
+    (``check`` raises :class:`Cancelled` when the job was cancelled meanwhile)."""
+    probe = Job(program, m, options, source=source, check=check)
     bound = duration_bound(m, probe.program_moves(probe.program_start), probe.program_start)
     check_caps(settings, bound, probe.dt, disk_free(settings))
     return probe, bound
@@ -231,7 +244,7 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
         m = resolve_machine(store, row.machine)
         options = options_of(settings, opts)
         program = settings.programs / f"{job_id}.ngc"
-        probe, bound = probe_caps(settings, program, m, options, row.program_name)
+        probe, bound = probe_caps(settings, program, m, options, row.program_name, beat.check)
 
         at = {"line": -1, "since": 0.0}  # the line last reported and the time it first was
 
@@ -253,7 +266,7 @@ def run_job(settings: Settings, job_id: str, worker: str, attempt: int) -> str:
             )
             placement = found.as_dict()
             options = replace(options, fixture=found.fixture)
-        job = Job(program, m, options, source=row.program_name, progress=progress)
+        job = Job(program, m, options, source=row.program_name, progress=progress, check=beat.check)
         sinks = [(open_sink(out / name, columns), field) for name, columns, field in RESULTS]
         samples = 0
         for frame in job.frames():

@@ -149,6 +149,16 @@ class Timings(BaseModel):
     run_s: float | None = None
 
 
+class JobSummary(BaseModel):
+    """A finished job's headline: what a list shows (the report is at its own route)."""
+
+    fits: bool | None = None
+    violations: int = 0
+    warnings: int = 0
+    duration_s: float | None = None
+    samples: int | None = None
+
+
 class JobModel(BaseModel):
     id: str
     status: JobStatus
@@ -162,7 +172,12 @@ class JobModel(BaseModel):
     timings: Timings
     attempts: int
     error: dict[str, Any] | None = None
-    report: dict[str, Any] | None = None
+    report: dict[str, Any] | None = Field(
+        None,
+        description="the report (as the report route gives it); null in a list of jobs, "
+        "which carries the summary",
+    )
+    summary: JobSummary | None = None
     links: dict[str, str]
 
 

@@ -7,6 +7,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from postproc.output.sinks import DISK_RESERVE
+
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
 HEARTBEAT_S = 0.5
 STALE_UPLOAD_S = 3600.0
@@ -38,7 +40,7 @@ class Settings:
     """A job planned longer than this fails (None, the default: no cap; the disk decides)."""
     max_samples: int | None = None
     """A job of more samples fails (None, the default: no cap; the disk decides)."""
-    min_free_bytes: int = 1 << 30
+    min_free_bytes: int = DISK_RESERVE
     """The disk reserve. A job whose results would leave less than this free is refused:
     at submission when its duration's lower bound shows it, else as soon as planning
     does; below it no new job is accepted and a running one stops."""

@@ -36,8 +36,17 @@ from sqlalchemy import (
     text,
     update,
 )
+from sqlalchemy import inspect as inspect_db
 from sqlalchemy.engine import Engine
-from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+from sqlalchemy.exc import OperationalError, ProgrammingError
+from sqlalchemy.orm import (
+    DeclarativeBase,
+    Mapped,
+    Session,
+    defer,
+    mapped_column,
+    sessionmaker,
+)
 
 from .schemas import JobStatus
 
@@ -71,6 +80,8 @@ class JobRow(Base):
     cancel: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[dict | None] = mapped_column(JSON)
     report: Mapped[dict | None] = mapped_column(JSON)
+    summary: Mapped[dict | None] = mapped_column(JSON)
+    """The report's headline (:func:`summary_of`), what a list of jobs shows."""
 
 
 _OLDEST = (
@@ -128,6 +139,7 @@ class Store:
             self.beat_engine = create_engine(url, future=True)
             event.listen(self.beat_engine, "connect", _sqlite_pragmas("NORMAL"))
         Base.metadata.create_all(self.engine)
+        _add_missing_columns(self.engine)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
         self.beat_sessions = sessionmaker(self.beat_engine)
 
@@ -192,7 +204,12 @@ class Store:
             q = q.where(JobRow.created_at < before)
         with self.sessions() as s:
             total = s.scalar(select(func.count()).select_from(q.subquery())) or 0
-            rows = s.scalars(q.order_by(JobRow.created_at.desc()).limit(limit).offset(offset))
+            rows = s.scalars(
+                q.options(defer(JobRow.report))
+                .order_by(JobRow.created_at.desc())
+                .limit(limit)
+                .offset(offset)
+            )
             return list(rows), total
 
     def claim(self, worker: str) -> JobRow | None:
@@ -235,7 +252,10 @@ class Store:
     def finish(
         self, job_id: str, worker: str, attempt: int, status: JobStatus, **fields: Any
     ) -> bool:
-        """Close a running job this worker's attempt holds (else nothing, and False)."""
+        """Close a running job this worker's attempt holds (else nothing, and False); a
+        report comes with its summary."""
+        if fields.get("report") is not None:
+            fields["summary"] = summary_of(fields["report"])
         with self.session() as s:
             res = s.execute(
                 update(JobRow)
@@ -380,3 +400,30 @@ def aware(dt: datetime | None) -> datetime | None:
     if dt is not None and dt.tzinfo is None:
         return dt.replace(tzinfo=UTC)
     return dt
+
+
+def summary_of(report: dict[str, Any]) -> dict[str, Any]:
+    """A report's headline, a few fields whatever the program: whether it fits, how many
+    violations and warnings, its duration and samples."""
+    return {
+        "fits": report.get("fits"),
+        "violations": len(report.get("violations") or ()),
+        "warnings": len(report.get("warnings") or ()),
+        "duration_s": report.get("duration_s"),
+        "samples": report.get("samples"),
+    }
+
+
+def _add_missing_columns(engine: Engine) -> None:
+    """Columns added since a store was made (``summary``), added to it in place."""
+    have = {c["name"] for c in inspect_db(engine).get_columns("jobs")}
+    for column in JobRow.__table__.columns:
+        if column.name in have:
+            continue
+        kind = column.type.compile(dialect=engine.dialect)
+        try:
+            with engine.begin() as c:
+                c.execute(text(f"ALTER TABLE jobs ADD COLUMN {column.name} {kind}"))
+        except (OperationalError, ProgrammingError):  # another server added it meanwhile
+            if column.name not in {c["name"] for c in inspect_db(engine).get_columns("jobs")}:
+                raise

@@ -16,9 +16,12 @@ from pathlib import Path
 from python_multipart.multipart import MultipartParser, parse_options_header
 
 from .problems import Problem
+from .schemas import TOOL_TABLE_BYTES
 
 FIELD_CAP = 4096
 """Bytes a form field (not the file) may hold."""
+FIELD_CAPS = {"tool_table": TOOL_TABLE_BYTES}
+"""Fields that hold a file's text: as much as the JSON body's field of the same name."""
 
 
 async def stream_to(chunks: AsyncIterator[bytes], path: Path, cap: int) -> int:
@@ -118,10 +121,9 @@ class _Parts:
                 self._fail(Problem(413, f"program over the {self.cap}-byte limit"))
             self.file.write(data[a:b])
         else:
-            if len(self._value) + n > FIELD_CAP:
-                self._fail(
-                    Problem(413, f"{self._name}: field over {FIELD_CAP} bytes", field=self._name)
-                )
+            cap = FIELD_CAPS.get(self._name, FIELD_CAP)
+            if len(self._value) + n > cap:
+                self._fail(Problem(413, f"{self._name}: field over {cap} bytes", field=self._name))
             self._value += data[a:b]
 
     def _end(self) -> None:

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from postproc.canon import Feed, Rapid
 from postproc.gcode import GCodeError, parse_text
+from postproc.gcode.interpreter import MAX_POSITION
 
 from . import gcode_compare as compare
 from . import rs274_oracle as oracle
@@ -186,6 +187,11 @@ def test_expressions_follow_python_arithmetic_with_linuxcncs_precedence(tree):
         with pytest.raises(GCodeError) as err:
             list(parse_text(program))
         assert err.value.line == 2 and err.value.column is not None
+        return
+    if not abs(expected) <= MAX_POSITION:  # (NaN too) refused where it becomes a position
+        with pytest.raises(GCodeError) as err:
+            list(parse_text(program))
+        assert err.value.line == 3 and "past 1e+100 mm" in err.value.message
         return
     (move,) = [m for m in parse_text(program) if isinstance(m, Rapid)]
     assert math.isclose(move.end[0], expected, rel_tol=1e-12, abs_tol=1e-12), expr

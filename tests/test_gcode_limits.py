@@ -13,8 +13,8 @@ import time
 import pytest
 
 from postproc.gcode import GCodeError, parse_text
+from postproc.gcode.budget import FULL_COST, JUMP_COST, MAX_WORK
 from postproc.gcode.control import MAX_CALL_LEVEL
-from postproc.gcode.interpreter import MAX_BLOCKS
 
 
 def hexapod(*args: str, timeout: float = 120.0) -> tuple[subprocess.CompletedProcess, float]:
@@ -44,7 +44,7 @@ def test_a_loop_bomb_ends_with_exit_2_at_its_loop(tmp_path, command, program, li
     assert out.returncode == 2, out.stderr
     last = out.stderr.strip().splitlines()[-1]
     assert last.startswith(f"{path}:{line}:"), last
-    assert "block budget used up: 200,000 blocks" in last and "--max-blocks" in last
+    assert "work budget used up: 200,000 units" in last and "--max-blocks" in last
     assert "Traceback" not in out.stderr
     assert seconds < 60
 
@@ -78,11 +78,28 @@ def test_calls_nest_as_deep_as_linuxcnc_allows_and_no_deeper():
 
 def test_the_budget_counts_blocks_run_again_and_not_the_program_itself():
     loop = "G21\n#1 = 0\no1 while [#1 LT 10]\n#1 = [#1 + 1]\no1 endwhile\nM2\n"
-    # ten passes of the three loop lines after the first reading, and the last test
-    list(parse_text(loop, max_blocks=3 * 10))
+    # ten passes of the three loop lines after the first reading, and the last test,
+    # and the ten jumps back from the endwhile; the lines read again that take the
+    # full way (until their plans are made) cost FULL_COST more each
+    least = 3 * 10 + 10 * JUMP_COST
+    most = least + 3 * 10 * FULL_COST
+
+    def runs(budget: int) -> bool:
+        try:
+            list(parse_text(loop, max_blocks=budget))
+        except GCodeError:
+            return False
+        return True
+
+    low, high = least - 1, most
+    assert not runs(low) and runs(high)
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (low, mid) if runs(mid) else (mid, high)
     with pytest.raises(GCodeError) as err:
-        list(parse_text(loop, max_blocks=3 * 10 - 1))
-    assert "block budget used up: 29 blocks" in err.value.message
+        list(parse_text(loop, max_blocks=low))
+    assert f"work budget used up: {low} units" in err.value.message
+    assert (err.value.line, "reached line 5") == (3, err.value.message[-15:-1])
     plain = "G21\n" + "G0 X1\nG0 X2\n" * 1000 + "M2\n"
     assert len(list(parse_text(plain, max_blocks=1))) == 2001  # a long program is no loop
-    assert MAX_BLOCKS == 10_000_000
+    assert MAX_WORK == 10_000_000

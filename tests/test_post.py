@@ -450,8 +450,7 @@ def test_ctrl_c_while_a_kernel_loads_exits_130_without_a_traceback(monkeypatch):
         raise SystemError("a real one")
 
     monkeypatch.setattr(cli_post, "run_post", broken)
-    with pytest.raises(SystemError):
-        main(["post"])
+    assert main(["post"]) == 3  # an error of ours: exit 3, as every other internal error
 
 
 def test_ctrl_c_that_lands_in_a_finaliser_still_stops_the_command_quietly():

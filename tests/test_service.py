@@ -467,7 +467,7 @@ def test_gcode_options_and_their_caps_on_the_service(client, tmp_path):
     assert over.status_code == 422 and over.json()["field"] == "max_blocks"
     bomb = _text(client, b"o1 while [1]\no1 endwhile\nM2\n", "machine=paper&max_blocks=1000")
     assert bomb.status_code == 400 and bomb.json()["line"] == 1
-    assert "block budget used up: 1,000 blocks" in bomb.json()["detail"]
+    assert "work budget used up: 1,000 units" in bomb.json()["detail"]
     missing = form(b"G43 H2\nM2\n", tool_table=TOOLS.splitlines()[0])
     assert missing.status_code == 400 and missing.json()["line"] == 1
     # the folder of uploads is nobody's subroutine library

@@ -435,3 +435,108 @@ def test_the_heartbeat_beats_while_the_pipeline_is_busy(tmp_path, monkeypatch):
     t0 = time.monotonic()
     assert runner.run_job(settings, row.id, "w", row.attempts) == "succeeded"
     assert sum(1 for b in beats if b - t0 < 1.0) >= 10  # beating all through the sleep
+
+
+BOMB = "G17 G91 G0 Z10\no1 while [1]\nG81 X1 Y0 Z-1 R1 L10000 F100\no1 endwhile\nM2\n"
+"""A program the budget would end only after many seconds of work."""
+
+
+def test_a_cancelled_bomb_stops_within_two_seconds(tmp_path):
+    """Before, a cancelled job's process went on reading its program (forever, for this
+    one); now the reading checks the job as it goes and stops at the cancel."""
+    settings = _settings(tmp_path)
+    store = Store(settings.database_url)
+    row = _claimed(store, settings, BOMB)
+    result: dict[str, str] = {}
+    work = threading.Thread(
+        target=lambda: result.update(state=runner.run_job(settings, row.id, "w", row.attempts))
+    )
+    work.start()
+    time.sleep(2.0)  # well into the reading
+    assert work.is_alive()
+    store.cancel(row.id)
+    t0 = time.monotonic()
+    work.join(timeout=30)
+    stopped = time.monotonic() - t0
+    assert not work.is_alive() and result["state"] == "cancelled"
+    assert stopped < 2.0, stopped
+    assert store.get(row.id).status == "cancelled"
+
+
+def test_the_job_list_carries_summaries_and_never_reports(tmp_path):
+    """A report of a thousand warnings and more stays at its own route; a list of jobs
+    (what the page polls) gives each job's summary."""
+    settings = _settings(tmp_path)
+    store = Store(settings.database_url)
+    text = "o1 repeat [3000]\n(PRINT,hello)\no1 endrepeat\nG1 X1 F600\nM2\n"
+    row = _claimed(store, settings, text)
+    assert runner.run_job(settings, row.id, "w", row.attempts) == "succeeded"
+    app = create_app(settings, start_workers=False)
+    with TestClient(app) as c:
+        listed = c.get("/api/v1/jobs").json()["items"]
+        one = c.get(f"/api/v1/jobs/{row.id}").json()
+        report = c.get(f"/api/v1/jobs/{row.id}/report").json()
+    assert [j["id"] for j in listed] == [row.id]
+    assert listed[0]["report"] is None
+    assert listed[0]["summary"] == {
+        "fits": True,
+        "violations": 0,
+        "warnings": len(report["warnings"]),
+        "duration_s": report["duration_s"],
+        "samples": report["samples"],
+    }
+    assert one["report"] == report and one["summary"] == listed[0]["summary"]
+    assert len(report["warnings"]) == 1001 and "2,000 more warnings" in report["warnings"][-1]
+
+
+def test_a_store_made_before_the_summary_gains_its_column(tmp_path):
+    """A jobs table without ``summary`` (as every store before it) gets the column when
+    a server opens it, its rows kept."""
+    import sqlalchemy as sa
+
+    url = f"sqlite:///{tmp_path / 'old.sqlite'}"
+    engine = sa.create_engine(url)
+    with engine.begin() as c:
+        c.execute(sa.text(
+            "CREATE TABLE jobs (id VARCHAR(32) PRIMARY KEY, status VARCHAR(20), "
+            "machine VARCHAR(200), program_name VARCHAR(255), program_size INTEGER, "
+            "program_lines INTEGER, options JSON, created_at DATETIME, started_at DATETIME, "
+            "finished_at DATETIME, heartbeat_at DATETIME, worker VARCHAR(64), attempts "
+            "INTEGER, progress FLOAT, cancel INTEGER, error JSON, report JSON)"
+        ))  # fmt: skip
+        c.execute(sa.text(
+            "INSERT INTO jobs VALUES ('a', 'succeeded', 'paper', 'p.ngc', 1, 1, '{}', "
+            "'2026-01-01 00:00:00', NULL, NULL, NULL, NULL, 1, 1.0, 0, NULL, '{\"fits\": true}')"
+        ))  # fmt: skip
+    engine.dispose()
+    store = Store(url)
+    rows, total = store.list(None, None, None, 10, 0)
+    assert total == 1 and rows[0].id == "a" and rows[0].summary is None
+    assert store.get("a").report == {"fits": True}
+
+
+def test_sigterm_ends_the_server_within_seconds_while_a_check_is_busy(tmp_path):
+    """A submission still being checked (a bomb keeps its checking process busy for
+    seconds) does not hold the server up: it ends its checking processes and exits."""
+    s = Server(tmp_path / "data", "--workers", "1").start()
+    answer: dict[str, object] = {}
+
+    def submit() -> None:
+        try:
+            answer["r"] = _post_text(s.url, BOMB.encode())
+        except httpx.HTTPError as exc:
+            answer["r"] = exc
+
+    sender = threading.Thread(target=submit)
+    sender.start()
+    time.sleep(1.5)  # the check is under way
+    assert "r" not in answer
+    t0 = time.monotonic()
+    os.kill(s.proc.pid, signal.SIGTERM)
+    try:
+        s.proc.wait(20)
+    finally:
+        s.kill()
+    took = time.monotonic() - t0
+    assert took < 10, took
+    sender.join(timeout=30)

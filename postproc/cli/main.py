@@ -12,15 +12,18 @@ import _thread
 import argparse
 import os
 import re
+import signal
 import sys
 import threading
 import time
+import traceback
 
 # The kernels here multiply many small matrices; BLAS threads only contend with the
 # second process of `hexapod post --jobs 2`. Set before numpy loads; a user's setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any
 
 from .. import __version__
@@ -62,6 +65,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     report_compiling()
     hook = sys.unraisablehook
     sys.unraisablehook = _Redeliver(hook)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)  # unwinds: partial outputs are removed
     try:
         _compile_ahead(getattr(args, "kernels", None))
         return int(args.func(args) or 0)
@@ -71,6 +76,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Refused as exc:
         print(exc, file=sys.stderr)
         return 1
+    except Terminated:
+        return 128 + signal.SIGTERM
     except BrokenPipeError:
         sys.stderr.close()  # the reader went away (e.g. `| head`): not an error of ours
         return 0
@@ -79,11 +86,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemError as exc:  # Ctrl-C while numba loads a kernel comes wrapped in one
         if isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
             return 130
-        raise
+        return _internal(exc)
+    except Exception as exc:
+        return _internal(exc)
     finally:
         sys.unraisablehook = hook
         precompile.stop()
         done_compiling()
+
+
+INTERNAL = 3
+"""Exit status of an error of ours (0 fits, 1 limits violated, 2 bad input)."""
+
+
+_OURS = tuple(Path(__file__).resolve().parents[2] / p for p in ("postproc", "service", "hil_sim"))
+"""The project's packages: an internal error names its place in them."""
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: raised where the command stands, so that it unwinds."""
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _internal(exc: BaseException) -> int:
+    """An error of ours, not of the input: say what and where, and ask for a report."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    ours = [f for f in frames if any(Path(f.filename).is_relative_to(p) for p in _OURS)]
+    where = (ours or frames or [None])[-1]
+    at = f" (at {Path(where.filename).name}:{where.lineno} in {where.name})" if where else ""
+    print(
+        f"hexapod: internal error: {type(exc).__name__}: {exc}{at}\n"
+        f"hexapod: this is a bug in hexapod-post {__version__}, not in your input: please "
+        "report it with the command and the files it read",
+        file=sys.stderr,
+    )
+    return INTERNAL
 
 
 HELPERS = "HEXAPOD_COMPILE_HELPERS"

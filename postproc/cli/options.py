@@ -11,7 +11,7 @@ from typing import Any
 
 from ..canbus.bus import BusConfig, resolve
 from ..errors import InputError
-from ..gcode.interpreter import MAX_BLOCKS
+from ..gcode.budget import MAX_WORK
 from ..motion.fixture import Fixture
 
 
@@ -93,9 +93,11 @@ def add_gcode_arguments(p: argparse.ArgumentParser, var_out: bool = True) -> Non
         "--max-blocks",
         type=int,
         metavar="N",
-        default=MAX_BLOCKS,
-        help=f"blocks loops and subroutine calls may run (default {MAX_BLOCKS:,}): a "
-        "program that never ends stops there with an error at its line",
+        default=MAX_WORK,
+        help=f"the work budget beyond one pass over the program (default {MAX_WORK:,} "
+        "units): lines run again in loops and calls, jumps back, and moves a block makes "
+        "beyond its first eight; a program that never ends stops there with an error at "
+        "its line",
     )
 
 
@@ -120,6 +122,8 @@ def gcode_options_of(args: argparse.Namespace) -> dict[str, Any]:
     var_out = getattr(args, "var_out", None)
     if var_out and not Path(var_out).resolve().parent.is_dir():
         raise InputError("output folder does not exist", var_out)
+    if var_out and Path(var_out).is_dir():
+        raise InputError("is a folder: --var-out names the parameter file to write", var_out)
     return {
         "strict": args.strict,
         "block_delete": args.block_delete,

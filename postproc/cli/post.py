@@ -11,7 +11,7 @@ from pathlib import Path
 from .. import machine as machine_mod
 from ..errors import InputError
 from ..motion.trajectory import RATE_HZ
-from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, open_sink
+from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, check_disk, open_sink
 from ..pipeline import Job, Options
 from .options import add_fixture_argument, add_gcode_arguments, fixture_of, gcode_options_of
 
@@ -90,6 +90,7 @@ def run_post(args: argparse.Namespace) -> int:
         if args.poses:
             sinks.append((open_sink(args.poses, POSE_COLUMNS), "pose"))
         for frame in job.frames():
+            check_disk([sink for sink, _ in sinks])
             for sink, field in sinks:
                 sink.write(frame.t, frame.line, getattr(frame, field))
             if envelope is not None:

@@ -25,6 +25,7 @@ from itertools import pairwise
 from typing import TYPE_CHECKING
 
 from ..canon import Feed
+from .budget import MAX_BLOCK_MOVES
 
 if TYPE_CHECKING:
     from .interpreter import Block, Interpreter
@@ -222,6 +223,11 @@ def approximate(spline: Spline, tolerance: float) -> list[tuple]:
     out: list[tuple] = []
     stack = [(0.0, spline.umax, 0)]
     while stack:
+        if len(out) + len(stack) > MAX_BLOCK_MOVES:  # (each still on the stack is a piece)
+            raise CurveError(
+                f"the curve needs over {MAX_BLOCK_MOVES:,} arcs and lines to stay within "
+                "tolerance, more than one block may make (a looser G64 P, or split it)"
+            )
         u0, u1, depth = stack.pop()
         p0, p1 = spline.at(u0), spline.at(u1)
         pieces = biarc(p0, spline.tangent(u0), p1, spline.tangent(u1))

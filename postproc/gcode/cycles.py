@@ -22,6 +22,7 @@ import math
 from typing import TYPE_CHECKING
 
 from ..canon import EXACT_PATH, Dwell, Event, Feed, Move, Rapid
+from .budget import MAX_BLOCK_MOVES, block_moves_error
 from .codes import PECK_CLEARANCE, PLANE_AXES, g_name
 from .errors import GCodeWarning
 
@@ -115,6 +116,11 @@ def run(it: Interpreter, block: Block, motion: int) -> None:
             f"R less than {name_n} in cycle in {_PLANE[it.plane]} plane",
             "R" if "r" in w else "G",
         )
+    pecks = math.ceil((r - cc) / q) if q > 0 else 0  # (at most; each 2 or 3 moves)
+    count = repeats * (8 + 3 * pecks)
+    if count > MAX_BLOCK_MOVES:
+        letter = "Q" if pecks * 3 > 8 and "q" in w else "L" if "l" in w else "G"
+        raise it.error(block, block_moves_error(count, f"G{motion / 10:g}"), letter)
     line = it.move_line
     feed = it.feed * it.scale
     here = it.machine

@@ -259,8 +259,19 @@ _UNARY = ("abs", "acos", "asin", "atan", "cos", "exists", "exp", "fix", "fup", "
 _UNARY += ("round", "sin", "sqrt", "tan")
 
 
+INT_RANGE = (-(2**31), 2**31 - 1)
+"""What LinuxCNC's integer words (a C ``int``) can hold; rs274 refuses values past it."""
+
+
 def integer(v: float, col: int | None) -> int:
-    """LinuxCNC's read_integer_value: ``v`` within 0.0001 of an integer, else an error."""
+    """LinuxCNC's read_integer_value: ``v`` within 0.0001 of an integer, else an error;
+    past a C ``int`` an error too (rs274 refuses it as the overflow it is)."""
+    if not INT_RANGE[0] <= v <= INT_RANGE[1]:  # (NaN fails it too)
+        raise ExprError(
+            f"Integer value out of range: {v:g} is past a C int "
+            f"({INT_RANGE[0]:,} to {INT_RANGE[1]:,})",
+            col,
+        )
     n = math.floor(v)
     if v - n > 1.0 - TOLERANCE_EQUAL:
         return math.ceil(v)

@@ -31,6 +31,17 @@ from pathlib import Path
 
 from ..canon import BLEND, EXACT_PATH, Arc, Dwell, Event, Feed, Move, PathControl, Position, Rapid
 from . import arcs, cycles
+from .budget import (
+    CHECK_UNITS,
+    FREE_MOVES,
+    FULL_COST,
+    JUMP_COST,
+    MAX_BLOCK_MOVES,
+    MAX_WORK,
+    MOVE_COST,
+    block_moves_error,
+    budget_hint,
+)
 from .codes import (
     AXIS_GROUP0,
     CYCLES,
@@ -49,14 +60,14 @@ from .codes import (
 from .compensation import Compensation
 from .control import Flow, FlowError, Jump
 from .curves import Curves
-from .errors import GCodeError, GCodeWarning
-from .expressions import DIGITS, ExprError, integer
+from .errors import CappedWarnings, GCodeError, GCodeWarning
+from .expressions import DIGITS, INT_RANGE, ExprError, integer
 from .inifile import IniSettings
 from .lexer import lex
 from .parameters import DEBUG_FLAG, Parameters
 from .parser import Assign, Statement, Word, parse
 from .plans import Plan, plan_of
-from .reader import Line, Reader
+from .reader import MAX_LINE, Line, Reader
 from .source import FileSource, Mark, Source, StreamSource
 from .tools import Tool, ToolTable
 
@@ -74,10 +85,14 @@ JUMP_CHUNK = 8
 reading and lexing a whole chunk on every pass cost a third of a loop's time."""
 PARSED_KEPT = 8192
 """Parsed statements kept by text (a loop body is parsed once)."""
-MAX_BLOCKS = 10_000_000
-"""Default budget of blocks run in loops and subroutine calls (beyond one pass)."""
 _NOTHING = Move(0, (0.0,) * 6)
 """Fast-lane answer for a line that is fine but makes no move (e.g. ``F300`` alone)."""
+MAX_POSITION = 1e100
+"""mm and deg: a programmed end point further out is refused (G20 X[10**307] would be
+infinite in mm, and the squares of values past 1e154 overflow where lengths are
+computed); nearer ones are finite, and the planner refuses what it cannot plan."""
+MAX_FILE_NAME = 255
+"""Bytes in a file name (Linux's NAME_MAX): a longer subroutine name can have no file."""
 _COORDINATE_SYSTEMS = (540, 550, 560, 570, 580, 590, 591, 592, 593)
 
 
@@ -109,12 +124,14 @@ class Interpreter:
     ``/`` (LinuxCNC's default is off). ``position``: the machine position at program
     start. ``tools``: the tool table (None: every tool exists with zero offsets, and
     using one warns). ``subroutine_path``: folders searched for ``name.ngc`` after the
-    program's own. ``max_blocks``: how many blocks loops and calls may run.
+    program's own. ``max_blocks``: the work budget beyond one pass (:mod:`.budget`).
     ``curve_tolerance`` (mm): how close the arcs of a G5.x curve stay to it where no
     G64 P says (a post passes the machine's blend tolerance). ``save``: called with the
     numbered parameters (indexed by number) when the program has run to its end, to
     persist them as LinuxCNC does on exit. ``ini``: what a LinuxCNC INI file sets (its
     ``#<_ini[...]>`` values and its SUBROUTINE_PATH, after ``subroutine_path``).
+    ``check``: called before each chunk of lines is read and every ``CHECK_UNITS`` of
+    work; it raises to stop the run (a job cancelled while its program is read).
     """
 
     NOTHING = _NOTHING
@@ -123,6 +140,7 @@ class Interpreter:
         "_back_to",
         "_chunks",
         "_furthest",
+        "_next_check",
         "_out",
         "_owned",
         "_parsed",
@@ -135,6 +153,7 @@ class Interpreter:
         "absolute",
         "arc_absolute",
         "blocks",
+        "check",
         "comp",
         "contexts",
         "cs",
@@ -196,16 +215,17 @@ class Interpreter:
         position: Iterable[float] | None = None,
         tools: ToolTable | None = None,
         subroutine_path: Sequence[str | Path] = (),
-        max_blocks: int = MAX_BLOCKS,
+        max_blocks: int = MAX_WORK,
         curve_tolerance: float | None = None,
         save: Callable[[list[float]], None] | None = None,
         ini: IniSettings | None = None,
+        check: Callable[[], None] | None = None,
     ) -> None:
         self.reader = Reader(source, block_delete)
         self.source = source
         self.strict = strict
         self.warnings: list[GCodeWarning] = []
-        self.warn = warn if warn is not None else self.warnings.append
+        self.warn = CappedWarnings(warn if warn is not None else self.warnings.append)
         try:
             self.params = Parameters(
                 parameters,
@@ -223,6 +243,8 @@ class Interpreter:
             self.subroutine_path += ini.subroutine_path
         self.max_blocks = max_blocks
         self.save = save
+        self.check = check
+        self._next_check = CHECK_UNITS
         self.blocks = 0
         self.scale = 1.0  # mm per program unit
         self.absolute = True
@@ -441,6 +463,7 @@ class Interpreter:
     def _run(self) -> Iterator[Move]:
         try:
             yield from self._lines()
+            self.warn.close(self.source, self.line_no)
         finally:
             for s in self.sources.values():
                 if s is not self.main or self._owned:
@@ -459,6 +482,8 @@ class Interpreter:
             state = src.state() if size < LEX_CHUNK else None  # reading on after a jump
             key = None if state is None else (src.name, state[0], size)
             seen = None if key is None else chunks.get(key)
+            if self.check is not None:
+                self.check()
             if seen is not None:  # a loop's body again: as read and lexed the first time
                 chunk, lexed, after = seen
                 src.resume(after)
@@ -524,6 +549,8 @@ class Interpreter:
                                 continue
                             jump = done
                             break
+                    if line_no < fresh:
+                        self.charge(FULL_COST)
                     jump = self._full(chunk[k], k, line_no)
                     fast_ok = self.fast_ok = (
                         flow.skipping is None
@@ -534,6 +561,8 @@ class Interpreter:
                         and not self.diameter_mode
                     )
                     if out:
+                        if len(out) > FREE_MOVES:
+                            self.charge(MOVE_COST * (len(out) - FREE_MOVES))
                         yield from out
                         out.clear()
                     if self.ended:
@@ -548,6 +577,8 @@ class Interpreter:
                         self._started = True
                 if jump is None:
                     break  # on to the next chunk
+                if jump.source != src.name or (jump.mark is not None and jump.mark.line <= line_no):
+                    self.charge(JUMP_COST)  # a loop's next pass, a call, a return
                 to = jump.mark.line - first if jump.mark is not None else -1
                 if jump.source == src.name and jump.open is None and 0 <= to < n:
                     self._back_to = (src.name, jump.mark.line)
@@ -559,17 +590,25 @@ class Interpreter:
                 size = min(max(JUMP_CHUNK, back + 2), LEX_CHUNK // 2)
                 break
 
+    def charge(self, units: int) -> None:
+        """Count ``units`` of work against the budget (:mod:`.budget`); over it, the
+        run ends with the budget's error."""
+        self.blocks += units
+        if self.blocks > self.max_blocks:
+            raise self._budget_error(self.line_no)
+        if self.blocks >= self._next_check:
+            self._next_check = self.blocks + CHECK_UNITS
+            if self.check is not None:
+                self.check()
+
     def _budget_error(self, line: int) -> GCodeError:
         """The budget ran out at ``line``: named at the loop or subroutine last jumped
         back to (the one that keeps the program running), beside the line reached."""
         where, at = self._back_to if self._back_to is not None else (self.src.name, line)
-        return GCodeError(
-            f"block budget used up: {self.max_blocks:,} blocks run in loops and subroutine "
-            f"calls, the last jump back to this line (reached line {line}); a loop that never "
-            "ends? raise the budget with --max-blocks",
-            where,
-            at,
-        )
+        hint = budget_hint(self.max_blocks)
+        if self._back_to is not None:
+            hint += f"; the last jump back was to this line (reached line {line})"
+        return GCodeError(hint, where, at)
 
     def _end_of_file(self) -> None:
         """The end of the main program's file without M2/M30."""
@@ -602,13 +641,31 @@ class Interpreter:
             self._back_to = (src.name, jump.mark.line)
         src.seek(jump.mark)
 
-    def _find_subroutine(self, name: str) -> Path | None:
-        """``name.ngc`` in the program's own folder, then along the subroutine path."""
+    def _find_subroutine(self, name: str) -> tuple[Path, str] | None:
+        """``name.ngc`` in the program's own folder, then along the subroutine path: the
+        file and the name messages give it. A name is a file name, never a path: one
+        with a separator or ``..``, or whose file (through any link) lies outside its
+        folder, is looked up nowhere, so it answers as a missing one does."""
+        file = f"{name}.ngc"
+        if len(file.encode("utf-8", "surrogateescape")) > MAX_FILE_NAME:
+            raise GCodeError(
+                f"subroutine name o<{name}> is too long: a subroutine file's name "
+                f"(the name and .ngc) is at most {MAX_FILE_NAME} bytes",
+                self.src.name,
+                self.line_no,
+            )
+        if "/" in name or "\\" in name or "\0" in name or name in (".", ".."):
+            return None
         folders = [self.main.folder] if self.main.folder is not None else []
         for folder in [*folders, *self.subroutine_path]:
-            candidate = folder / f"{name}.ngc"
-            if candidate.is_file():
-                return candidate.resolve()
+            try:
+                home = Path(folder).resolve()
+                candidate = (home / file).resolve()
+                found = candidate.parent == home and candidate.is_file()
+            except OSError:  # (an unreadable folder, a loop of links)
+                found = False
+            if found:
+                return candidate, file
         return None
 
     # -- one line the full way ------------------------------------------------------
@@ -617,6 +674,10 @@ class Interpreter:
         seen = self._read.get(text)
         if seen is None:
             raw = text.decode("utf-8", "replace").rstrip("\r\n")
+            if len(text.rstrip(b"\r\n")) > MAX_LINE:  # counted in bytes, as LinuxCNC counts
+                raise self.reader.error(
+                    f"Command too long (over {MAX_LINE} characters)", line_no, MAX_LINE + 1
+                )
             if raw.lstrip().startswith("%"):
                 return self._percent_line(raw, line_no)
             read = self.reader.read(raw, line_no)
@@ -664,6 +725,10 @@ class Interpreter:
         return None
 
     def _percent_line(self, raw: str, line_no: int) -> Jump | None:
+        """A line starting with '%': alone, it opens the program on the first line or
+        closes one opened so; with anything beside it, it is LinuxCNC's bad character."""
+        if raw.strip(" \t") != "%":
+            raise self.reader.error("Bad character '%' used", line_no, raw.index("%") + 1)
         if self._percent is None and not self._started:
             self._percent = True
             return None
@@ -705,8 +770,14 @@ class Interpreter:
                 raise self._error(read, "Found 'm98' code with no P-word", ow.pos)
             try:
                 label = str(integer(block.words["p"], None))
-            except ExprError:
-                raise self.error(block, "Non integer value for integer", "p") from None
+                if "l" in block.words:
+                    integer(block.words["l"], None)
+            except ExprError as exc:
+                raise self.error(
+                    block, exc.message, "l" if "range" in exc.message else "p"
+                ) from None
+            if "e" in block.words:
+                raise self.error(block, "E word with no G70, G76, M66, M67 or M68 to use it", "E")
         elif kind == "m99":
             label = flow.frames[-1].name
         elif isinstance(ow.label, str):
@@ -772,9 +843,11 @@ class Interpreter:
         found = self._find_subroutine(name)
         if found is None:
             return None
-        key = str(found)
+        path, key = found  # named by its file name: messages never show a folder
+        if self.sources.get(key) is self.main:
+            key = f"{key} (subroutine file)"  # the program itself has that name
         if key not in self.sources:
-            self.sources[key] = FileSource(found, key)
+            self.sources[key] = FileSource(path, key)
         return Jump(key, Mark(0, 1))
 
     def out_of_call(self, read: Line) -> None:
@@ -1403,8 +1476,15 @@ class Interpreter:
             emit(Event(line, here(), "io", f"M{io}"))
         change = mmodes.get(6)
         if change == 6:
-            if self.selected is None:
-                raise self.error(block, "Need tool prepared -Txx- for toolchange", "M")
+            if self.selected is None:  # LinuxCNC changes to tool 0 (the empty spindle)
+                self.selected = 0
+                self.warn(
+                    GCodeWarning(
+                        "M6 with no tool prepared (no T word before it): changing to tool 0",
+                        self.src.name,
+                        block.line,
+                    )
+                )
             if self.comp.side is not None:
                 raise self.error(
                     block, "Cannot change tools with cutter radius compensation on", "M"
@@ -1486,10 +1566,7 @@ class Interpreter:
         if code == 490:
             new = [0.0, 0.0, 0.0]
         elif code == 430:
-            if "h" in w:
-                tool = self._tool(block, int(w["h"]), "H") if w["h"] >= 0 else self.spindle_tool
-            else:
-                tool = self.spindle_tool
+            tool = self._tool(block, int(w["h"]), "H") if "h" in w else self.spindle_tool
             new = self._offset_of(block, tool)
             number = tool.number
         elif code == 431:
@@ -1607,6 +1684,12 @@ class Interpreter:
                     p[i] += w[letter]
             if "@" in w or "^" in w:
                 self._polar_incremental(block, p)
+        if not all(abs(v) <= MAX_POSITION for v in self.machine(p)):  # (NaN fails it too)
+            raise self.error(
+                block,
+                f"the end point is past {MAX_POSITION:g} mm (or deg) from the origin",
+                _first_axis(w),
+            )
         return p
 
     def _polar_absolute(self, block: Block, p: list[float]) -> None:
@@ -2019,9 +2102,14 @@ class Interpreter:
         turns = 1
         if "p" in w:
             p = w["p"]
-            if p != int(p) or p < 1:
+            if not 1 <= p <= INT_RANGE[1] or p != int(p):
                 raise self.error(block, "P word with G2 or G3 must be a positive integer", "P")
             turns = int(p)
+            if turns > MAX_BLOCK_MOVES:
+                raise self.error(
+                    block, block_moves_error(turns, f"G{motion // 10} P{turns}", "turns"), "P"
+                )
+            self.charge(MOVE_COST * (turns - 1))  # each turn beyond the first as a move
         if self.comp.arc_not_allowed:
             raise self.error(
                 block,

@@ -116,6 +116,12 @@ class Parameters:
         if self.ini is not None and name.startswith("_ini["):
             v = self.ini.get(_ini_key(name))
             if v is not None:
+                if v - v:  # the INI file says nan or inf: no position or time can use it
+                    raise ExprError(
+                        f"Named INI parameter #<{name}> is {v!r} in INI file "
+                        f"'{self.ini_source}', not a finite number",
+                        col,
+                    )
                 return v
             raise ExprError(
                 f"Named INI parameter #<{name}> not found in INI file '{self.ini_source}'", col
@@ -240,6 +246,8 @@ def write_var_file(
         listed = set(read_var_file(template))
     numbers = sorted(listed | set(PERSISTENT))
     out = Path(path)
+    if out.is_dir():  # (replacing it would move a whole folder aside)
+        raise GCodeError("cannot write parameter file: it is a folder", str(path))
     tmp = out.with_name(out.name + ".new")
     try:
         with tmp.open("w", encoding="utf-8") as f:

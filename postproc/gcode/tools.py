@@ -11,11 +11,13 @@ what it does on this machine).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import GCodeError
+from .expressions import INT_RANGE
 
 _FIELDS = {"X": 0, "Y": 1, "Z": 2, "A": 3, "B": 4, "C": 5, "U": 6, "V": 7, "W": 8}
 
@@ -52,7 +54,10 @@ class ToolTable:
     known: bool = True
 
     def find(self, number: int) -> Tool | None:
-        """Tool ``number`` (0: no tool, always there), or None if the table lacks it."""
+        """Tool ``number`` (0: no tool, always there), or None if the table lacks it (a
+        negative number is never a tool)."""
+        if number < 0:
+            return None
         if number == 0:
             return self.tools.get(0, Tool(0))
         tool = self.tools.get(number)
@@ -95,12 +100,12 @@ def tool_table_of(text: str, source: str = "<tool table>") -> ToolTable:
             if letter in values:
                 raise GCodeError(f"two {letter} words on one tool line", source, line_no, col)
             try:
-                float(value) if letter not in "TPQ" else int(value)
+                number = float(value) if letter not in "TPQ" else int(value)
             except ValueError:
-                kind = "an integer" if letter in "TPQ" else "a number"
-                raise GCodeError(
-                    f"{letter} needs {kind}, got {value!r}", source, line_no, col + 1
-                ) from None
+                number = math.nan
+            if not math.isfinite(number) or (abs(number) > INT_RANGE[1] and letter in "TPQ"):
+                kind = "an integer" if letter in "TPQ" else "a finite number"
+                raise GCodeError(f"{letter} needs {kind}, got {value!r}", source, line_no, col + 1)
             values[letter] = value
         if "T" not in values:
             raise GCodeError("tool line without a T word", source, line_no, words[0][0])

@@ -2,8 +2,9 @@
 
 Each move takes at least its length at the fastest speed it may run: a feed move
 its length at its feed (or its G93 time), a rapid at the machine's rapid rate,
-an arc its chord (shorter than the arc) at its feed, a rotary-only move its
-turn at the rotary rapid rate, a dwell its seconds. Accelerations only add to
+an arc the length of its sweep (every turn of it, at the smaller of its two radii)
+at its feed, a rotary-only move its turn at the rotary rapid rate, a dwell its
+seconds. Accelerations only add to
 that, so a job whose bound is over a cap is over it for sure; the service refuses
 it before any sample is written and measures progress against it.
 """
@@ -48,8 +49,7 @@ def duration_bound(
     rapid_rot = motion.rapid_deg_min / 60.0
     max_feed = motion.max_feed_mm_min / 60.0
     here = tuple(start)
-    lines: list[int] = []
-    times: list[float] = []
+    per_line = [0.0] * 1024  # by line (a program's lines bound it, not its moves)
     for m in moves:
         cls = type(m)
         t = 0.0
@@ -57,7 +57,7 @@ def duration_bound(
             t = m.seconds
         elif cls is Feed or cls is Arc or cls is Rapid:
             end = m.end
-            d = math.dist(here[:3], end[:3])
+            d = _arc_length(here, m) if cls is Arc else math.dist(here[:3], end[:3])
             turn = math.dist(here[3:6], end[3:6])
             if cls is Rapid:
                 t = max(d / rapid, turn / rapid_rot)
@@ -68,11 +68,32 @@ def duration_bound(
                 t = max(d / feed, turn / rapid_rot)
             here = end
         if t > 0.0:
-            lines.append(m.line)
-            times.append(t)
-    if not lines:
+            line = m.line
+            if line >= len(per_line):
+                per_line.extend([0.0] * max(line + 1 - len(per_line), len(per_line)))
+            per_line[line] += t
+    used = np.flatnonzero(per_line)
+    if not len(used):
         return DurationBound(0.0, np.zeros(1))
-    size = max(lines) + 1
-    per_line = np.bincount(np.array(lines), weights=np.array(times), minlength=size)
-    by_line = np.cumsum(per_line)
+    by_line = np.cumsum(per_line[: used[-1] + 1])
     return DurationBound(float(by_line[-1]), by_line)
+
+
+_PLANE_AXES = {"XY": (0, 1, 2), "ZX": (2, 0, 1), "YZ": (1, 2, 0)}
+
+
+def _arc_length(here: tuple[float, ...], m: Arc) -> float:
+    """A lower bound on the arc's length from ``here``: its sweep (the angle to the end
+    in its direction, a whole turn when start and end coincide in the plane, and 360°
+    for each further turn) at the smaller radius, with the helical rise beside it."""
+    a, b, n = _PLANE_AXES[m.plane]
+    ca, cb = m.center[a], m.center[b]
+    sa, sb = here[a] - ca, here[b] - cb
+    ea, eb = m.end[a] - ca, m.end[b] - cb
+    sign = 1.0 if m.direction == "ccw" else -1.0
+    sweep = (sign * (math.atan2(eb, ea) - math.atan2(sb, sa))) % (2 * math.pi)
+    if sweep < 1e-12 or math.hypot(ea - sa, eb - sb) < 1e-9:
+        sweep = 2 * math.pi
+    sweep += 2 * math.pi * (m.turns - 1)
+    radius = min(math.hypot(sa, sb), math.hypot(ea, eb))
+    return math.hypot(radius * sweep, m.end[n] - here[n])

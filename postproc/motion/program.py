@@ -19,8 +19,8 @@ from ..gcode import (
     read_tool_table,
     write_var_file,
 )
+from ..gcode.budget import MAX_WORK
 from ..gcode.inifile import IniSettings
-from ..gcode.interpreter import MAX_BLOCKS
 from ..machine import Machine
 from .fixture import Fixture
 
@@ -54,7 +54,7 @@ class Program:
     fixture: Fixture = field(default_factory=Fixture)
     tools: ToolTable | None = None
     subroutine_path: tuple[str, ...] = ()
-    max_blocks: int = MAX_BLOCKS
+    max_blocks: int = MAX_WORK
     curve_tolerance: float | None = None
     var_in: str | None = None
     var_out: str | None = None
@@ -76,9 +76,13 @@ class Program:
         )
 
     def moves(
-        self, position: tuple[float, ...], warn: Callable[[GCodeWarning], None] | None = None
+        self,
+        position: tuple[float, ...],
+        warn: Callable[[GCodeWarning], None] | None = None,
+        check: Callable[[], None] | None = None,
     ) -> Iterator[Move]:
-        """The canonical moves from ``position`` (the program's machine coordinates), unplaced."""
+        """The canonical moves from ``position`` (the program's machine coordinates),
+        unplaced; ``check`` is the interpreter's (it raises to stop the reading)."""
         var_out, var_in = self.var_out, self.var_in
         kw = dict(
             strict=self.strict,
@@ -92,6 +96,7 @@ class Program:
             curve_tolerance=self.curve_tolerance,
             save=None if var_out is None else (lambda v: write_var_file(var_out, v, var_in)),
             ini=self.ini,
+            check=check,
         )
         if self.text:
             return parse_text(self.program, source=self.source, **kw)
@@ -106,10 +111,11 @@ class Program:
         start: tuple[float, ...],
         warn: Callable[[GCodeWarning], None] | None = None,
         tool: Callable[[ToolUse], None] | None = None,
+        check: Callable[[], None] | None = None,
     ) -> Iterator[Move]:
         """The moves on the plate, the program starting where the plate position ``start``
         puts it through the fixture; ``tool`` hears of each tool offset taken into use."""
-        moves = self.fixture.apply(self.moves(self.position_of(start), warn), self.source)
+        moves = self.fixture.apply(self.moves(self.position_of(start), warn, check), self.source)
         return moves if tool is None else _watch_tools(moves, tool)
 
 

@@ -22,12 +22,14 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..canon import Move
+from ..errors import InputError
 from ..machine import Machine
 from ..machine.kernels import leg_rates
 from ..runtime.compiled import compiled
@@ -55,6 +57,10 @@ FEED_KEPT = 0.999
 """A line whose peak speed stays below this share of its feed is reported as slowed."""
 SLOWED_KEPT = 1000
 """At most this many slowed lines are kept for the report (the most slowed)."""
+MAX_RUN_INTERVALS = 500_000
+"""The most grid intervals planned at once (each takes some hundreds of bytes while it
+is planned): longer runs of pieces are planned one after another, and one move that
+needs more is refused at its line."""
 
 
 class SampleBlock(NamedTuple):
@@ -122,8 +128,10 @@ class Planner:
         machine: Machine,
         rate_hz: float | None = None,
         start: Iterable[float] | None = None,
+        source: str = "<program>",
     ) -> None:
         self.machine = machine
+        self.source = source  # the program's name, for a move refused at its line
         self.limits = Limits.of(machine)
         self.dt = 1.0 / rate_hz if rate_hz else machine.cycle_s
         self.start = tuple(float(v) for v in start) if start is not None else (0.0,) * 6
@@ -192,6 +200,36 @@ class _Timeline:
         self.line_peak: tuple[int, float] | None = None  # the last line's peak, still open
 
     def feed(self, new: Pieces | None, final: bool) -> Iterator[SampleBlock]:
+        """Plan ``new`` after what is pending, in runs of at most ``MAX_RUN_INTERVALS``
+        grid intervals (so memory stays bounded however long a piece is), and sample
+        what is final."""
+        if new is not None and len(new):
+            counts = interval_counts(self.p.limits, new)
+            over = np.flatnonzero(~(counts <= MAX_RUN_INTERVALS))
+            if len(over):
+                k = int(over[0])
+                raise InputError(
+                    f"this move needs {counts[k]:,.0f} planning intervals, over the "
+                    f"{MAX_RUN_INTERVALS:,} one move may take (a move or arc this long: "
+                    "split it over several blocks)",
+                    self.p.source,
+                    int(new.line_a[k]),
+                )
+            ends = np.cumsum(counts)
+            cuts = np.searchsorted(ends, np.arange(1, math.ceil(ends[-1] / MAX_RUN_INTERVALS))
+                                   * MAX_RUN_INTERVALS, side="right")  # fmt: skip
+            bounds = [0, *np.unique(cuts[(cuts > 0) & (cuts < len(new))]).tolist(), len(new)]
+            runs = [new.take(slice(a, b)) for a, b in pairwise(bounds)]
+        else:
+            runs = [None]
+        for k, run in enumerate(runs):
+            yield from self._plan(run, final and k == len(runs) - 1)
+        if final:
+            self._close_line()
+            yield from self._finish()
+
+    def _plan(self, new: Pieces | None, final: bool) -> Iterator[SampleBlock]:
+        """Plan ``new`` after what is pending; sample what is final, keep the rest."""
         parts = [p for p in (self.pending, new) if p is not None and len(p)]
         self.pending = None
         if parts:
@@ -206,9 +244,6 @@ class _Timeline:
             if commit:
                 self.x_start = float(x[commit])
                 yield from self._sample(pieces, grid, x, commit)
-        if final:
-            self._close_line()
-            yield from self._finish()
 
     def _sample(self, pieces: Pieces, g: _Grid, x: NDArray, n: int) -> Iterator[SampleBlock]:
         """Samples of the first n intervals, timed from the profile x."""
@@ -403,13 +438,35 @@ def _grid(machine: Machine, lim: Limits, pc: Pieces) -> _Grid:
 
 
 def _spacing(lim: Limits, pc: Pieces) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-    """Grid intervals (piece, index in the piece's grid, s start, s end) over the pieces.
+    """Grid intervals (piece, index in the piece's grid, s start, s end) over the pieces,
+    as :func:`_layout` lays them out."""
+    span, h0, G, ng, nm = _layout(lim, pc)
+    count = 2 * ng + nm
+    total = int(count.sum())
+    piece = np.empty(total, dtype=np.int64)
+    j = np.empty(total, dtype=np.int64)
+    sa, sb = np.empty(total), np.empty(total)
+    kept = _intervals(pc.s0, pc.s1, span, h0, G, ng, nm, pc.done, piece, j, sa, sb)
+    return piece[:kept], j[:kept], sa[:kept], sb[:kept]
+
+
+def interval_counts(lim: Limits, pc: Pieces) -> NDArray[np.float64]:
+    """How many grid intervals each piece still has (those after its ``done``), before
+    any is laid out: a float, so that a piece too long to count reads as infinite."""
+    _, _, _, ng, nm = _layout(lim, pc, exact=False)
+    return np.maximum(2.0 * ng + nm - pc.done, 0.0)
+
+
+def _layout(lim: Limits, pc: Pieces, exact: bool = True) -> tuple[NDArray, ...]:
+    """Each piece's span, first interval h0, graded length G, graded count ng (at each
+    end) and even count nm.
 
     Lines and arcs are graded: intervals grow geometrically (× ``GROWTH``) from both
     ends, the first one an eighth of the distance the feed needs to come to rest, up
     to ``LINE_STEP`` (and ``ARC_STEP`` of turn), so that a ramp to or from a stop, a
     feed change or a slow corner is resolved as finely as a cruise is coarse. Blends
-    get ``BLEND_INTERVALS`` by their turn; holds one interval of no extent.
+    get ``BLEND_INTERVALS`` by their turn; holds one interval of no extent. With
+    ``exact`` the counts are integers (the pieces must be within ``MAX_RUN_INTERVALS``).
     """
     span = pc.s1 - pc.s0
     full = pc.length
@@ -437,15 +494,10 @@ def _spacing(lim: Limits, pc: Pieces) -> tuple[NDArray, NDArray, NDArray, NDArra
     G[blends | hold] = 0.0
     nm[blends] = np.clip(np.ceil(pc.turn[blends] / BLEND_TURN), *BLEND_INTERVALS)
     nm[hold] = 1
-    ng = ng.astype(np.int64)
-    nm = nm.astype(np.int64)
-    count = 2 * ng + nm
-    total = int(count.sum())
-    piece = np.empty(total, dtype=np.int64)
-    j = np.empty(total, dtype=np.int64)
-    sa, sb = np.empty(total), np.empty(total)
-    kept = _intervals(pc.s0, pc.s1, span, h0, G, ng, nm, pc.done, piece, j, sa, sb)
-    return piece[:kept], j[:kept], sa[:kept], sb[:kept]
+    if exact:
+        ng = ng.astype(np.int64)
+        nm = nm.astype(np.int64)
+    return span, h0, G, ng, nm
 
 
 @compiled()

@@ -95,8 +95,9 @@ JOB_LINKS = {
 }
 
 
-def job_model(row: JobRow) -> JobModel:
-    """A job row as the API shows it, with the links to its routes."""
+def job_model(row: JobRow, with_report: bool = True) -> JobModel:
+    """A job row as the API shows it, with the links to its routes; a list's rows come
+    without their reports (a report can be megabytes: the list shows the summary)."""
     created, started, finished = (
         aware(row.created_at),
         aware(row.started_at),
@@ -119,7 +120,8 @@ def job_model(row: JobRow) -> JobModel:
         ),
         attempts=row.attempts,
         error=row.error,
-        report=row.report,
+        report=row.report if with_report else None,
+        summary=row.summary,
         links={
             "self": base,
             "events": f"{base}/events",
@@ -264,7 +266,8 @@ async def list_jobs(
     rows, total = await run_in_threadpool(
         store.list, status, _naive(since), _naive(before), limit, offset
     )
-    return JobList(items=[job_model(r) for r in rows], total=total, limit=limit, offset=offset)
+    items = [job_model(r, with_report=False) for r in rows]
+    return JobList(items=items, total=total, limit=limit, offset=offset)
 
 
 @router.get(
