@@ -14,17 +14,4 @@ moves, the seam) at the ground; ``machine`` (the model and its kinematics) and
 (a search that runs it); ``cli`` on top.
 """
 
-from __future__ import annotations
-
-import importlib
-from types import ModuleType
-
 __version__ = "0.1.0"
-
-
-def __getattr__(name: str) -> ModuleType:
-    """``postproc.kinematics``, the batched kinematics' public name, loaded on first use
-    (the module lives in :mod:`postproc.machine.kinematics`; importing it loads numba)."""
-    if name == "kinematics":
-        return importlib.import_module("postproc.machine.kinematics")
-    raise AttributeError(f"module 'postproc' has no attribute {name!r}")

@@ -5,7 +5,11 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import importlib
 import importlib.util
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +31,7 @@ LAYERS = {
     "gcode": 1,
     "motion": 2,
     "workspace": 2,
+    "kinematics": 2,  # the public name of machine.kinematics, an alias of it
     "checks": 3,
     "output": 4,
     "canbus": 4,
@@ -157,6 +162,43 @@ def test_the_public_names_keep_working():
     assert postproc.pipeline.Job and postproc.pipeline.Options
     with pytest.raises(AttributeError):
         _ = postproc.no_such_name
+
+
+def test_import_postproc_kinematics_works_in_a_fresh_process():
+    code = (
+        "import postproc.kinematics as k, postproc.machine.kinematics as m; "
+        "assert k is m and callable(k.inverse); print('ok')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "ok", out.stderr
+
+
+def test_every_dotted_name_the_readme_and_docs_use_resolves():
+    """Each ``postproc.…`` name in README.md and docs/*.md is a module or an attribute of
+    one, and each ``from postproc… import a, b`` imports."""
+    texts = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    names, froms = set(), set()
+    for path in texts:
+        text = path.read_text()
+        names |= set(re.findall(r"\bpostproc(?:\.[a-z_][a-z0-9_]*)+", text))
+        froms |= set(re.findall(r"from (postproc[a-z0-9_.]*) import ([A-Za-z0-9_, ]+)", text))
+    assert names and froms
+    for name in sorted(names):
+        parts = name.split(".")
+        for cut in range(len(parts), 0, -1):  # the longest importable head, then attributes
+            try:
+                obj = importlib.import_module(".".join(parts[:cut]))
+            except ModuleNotFoundError:
+                continue
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+            break
+        else:
+            pytest.fail(f"{name} does not resolve")
+    for module, imported in sorted(froms):
+        mod = importlib.import_module(module)
+        for attr in imported.replace(" ", "").split(","):
+            assert hasattr(mod, attr), (module, attr)
 
 
 def _sha(path: Path) -> str:
