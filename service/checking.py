@@ -16,6 +16,7 @@ import contextlib
 import multiprocessing as mp
 import os
 import tempfile
+from collections.abc import Awaitable, Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing.queues import SimpleQueue
@@ -72,7 +73,8 @@ def validate(
         raise Problem(400, "empty program: no G-code in it", "Invalid program")
     if size <= settings.sync_validate_bytes:
         try:
-            probe_caps(settings, path, m, options_of(settings, options.model_dump()), name)
+            opts = options_of(settings, options.model_dump())
+            probe_caps(settings, path, m, opts, name, check=_while_there(path))
         except InputError as exc:
             p = from_input_error(exc, 400, "Invalid program")
             p.extra["file"] = name
@@ -80,6 +82,17 @@ def validate(
         except CapExceeded as exc:
             raise Problem(exc.status, exc.problem["detail"], exc.problem["title"]) from None
     return lines, size
+
+
+def _while_there(path: Path) -> Callable[[], None]:
+    """The check a program's reading makes as it goes: the upload is still there (the
+    server removes it when its client hangs up, and the check stops)."""
+
+    def check() -> None:
+        if not path.exists():
+            raise Problem(400, "the client went away: the check of its program stopped")
+
+    return check
 
 
 def accept(
@@ -94,11 +107,25 @@ def accept(
     except InputError as exc:
         raise Problem(422, f"machine: {exc.message}", field="machine") from None
     lines, size = validate(tmp, name, settings, options, m)
-    with open(tmp, "rb") as f:  # on the disk before its name is, and before the 202
-        os.fsync(f.fileno())
-    os.replace(tmp, dest)
+    try:
+        with open(tmp, "rb") as f:  # on the disk before its name is, and before the 202
+            os.fsync(f.fileno())
+        os.replace(tmp, dest)
+    except FileNotFoundError:  # its client hung up just now
+        raise Problem(400, "the client went away: its program was not kept") from None
     fsync_dir(dest.parent)
     return lines, size
+
+
+WATCH_S = 0.25
+"""Seconds between two looks at whether a waiting client hung up."""
+
+
+async def _watch(gone: Callable[[], Awaitable[bool]], upload: Path) -> None:
+    """Remove ``upload`` once ``gone`` says its client hung up."""
+    while not await gone():
+        await asyncio.sleep(WATCH_S)
+    upload.unlink(missing_ok=True)
 
 
 def warm(settings: Settings) -> None:
@@ -148,9 +175,24 @@ class Checker:
 
     async def accept(
         self, tmp: Path, dest: Path, name: str, options: JobOptions, machine: str,
+        toml: str | None, gone: Callable[[], Awaitable[bool]] | None = None,
+    ) -> tuple[int, int]:  # fmt: skip
+        """:func:`accept` in a checking process (or the thread pool); while it runs,
+        ``gone`` is asked every ``WATCH_S`` whether the client hung up, and if so the
+        upload is removed, which stops the check."""
+        watcher = None
+        if gone is not None:
+            watcher = asyncio.create_task(_watch(gone, tmp))
+        try:
+            return await self._accept(tmp, dest, name, options, machine, toml)
+        finally:
+            if watcher is not None:
+                watcher.cancel()
+
+    async def _accept(
+        self, tmp: Path, dest: Path, name: str, options: JobOptions, machine: str,
         toml: str | None,
     ) -> tuple[int, int]:  # fmt: skip
-        """:func:`accept` in a checking process (or the thread pool)."""
         if self.pool is None:
             return await run_in_threadpool(
                 accept, tmp, dest, name, self.settings, options, machine, toml

@@ -540,3 +540,27 @@ def test_sigterm_ends_the_server_within_seconds_while_a_check_is_busy(tmp_path):
     took = time.monotonic() - t0
     assert took < 10, took
     sender.join(timeout=30)
+
+
+def test_a_check_whose_client_hung_up_stops_and_frees_its_process(tmp_path):
+    """One checking process, busy with a bomb whose client gives up after a second: the
+    check stops, and the next submission is answered at once (it waited for the
+    bomb's whole budget before)."""
+    s = Server(tmp_path / "data", "--workers", "1", "--check-workers", "1").start()
+    try:
+        with pytest.raises(httpx.TimeoutException):
+            httpx.post(
+                f"{s.url}/api/v1/jobs",
+                params={"machine": "paper"},
+                content=BOMB.encode(),
+                headers={"Content-Type": "text/plain"},
+                timeout=1.0,
+            )
+        t0 = time.monotonic()
+        r = _post_text(s.url, b"G21 G1 X1 F600\nM2\n")
+        took = time.monotonic() - t0
+        assert r.status_code == 202, r.text
+        assert took < 3.0, took
+        assert list((s.data / "programs").glob(".*.upload")) == []
+    finally:
+        s.stop()

@@ -234,8 +234,9 @@ async def submit(
             except InputError as exc:
                 raise Problem(422, f"machine: {exc.message}", field="machine") from None
         lines, size = await checker.accept(
-            tmp, settings.programs / f"{job_id}.ngc", name, options, machine, toml
-        )
+            tmp, settings.programs / f"{job_id}.ngc", name, options, machine, toml,
+            request.is_disconnected,
+        )  # fmt: skip
     finally:
         tmp.unlink(missing_ok=True)
     row = await intake.add(
