@@ -9,34 +9,70 @@ import re
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from postproc.gcode.lexer import WORDS, lex
+from postproc.gcode.lexer import SPECIAL, WORDS, lex
 from postproc.gcode.reader import MAX_LINE
 
 _NUM = r"([-+]?(?:\d+\.?\d*|\.\d+))"
-_LINE = re.compile(r"(?:G0*([0-3])(?![0-9.]))?" + "".join(f"(?:{w}{_NUM})?" for w in WORDS))
+_LINE = re.compile(r"(?:N\d+(?:\.\d+)?)?(?:G0*([0-3])(?![0-9.]))?((?:[XYZABCIJF][-+]?[0-9.]*)*)")
+_WORD = re.compile(r"([XYZABCIJF])" + _NUM)
 _ALLOWED = re.compile(r"[^0-9A-Za-z.+\- \t\r\n]")
+
+
+def _code(text: str) -> str | None:
+    """The line without its comments, as the module docstring defines them (None: a
+    comment that does something, or one nested, unclosed or closed with no opening)."""
+    out, i = [], 0
+    while i < len(text):
+        ch = text[i]
+        if ch == "(":
+            close = text.find(")", i + 1)
+            if close < 0 or "(" in text[i + 1 : close]:
+                return None
+            if text[i + 1 : close].lstrip(" \t").upper().startswith(SPECIAL):
+                return None
+            i = close + 1
+            continue
+        if ch == ";":
+            break
+        if ch == ")":
+            return None
+        out.append(ch)
+        i += 1
+    return "".join(out)
 
 
 def reference(text: str) -> tuple[int, int, list[float]]:
     """(plain, G digit, values) as the module docstring defines them."""
     nothing = (0, -1, [math.nan] * len(WORDS))
-    if _ALLOWED.search(text) or len(text) > MAX_LINE:
+    if len(text.encode()) > MAX_LINE or not text.isascii():
         return nothing
-    code = text.upper().replace(" ", "").replace("\t", "").rstrip("\r\n")
+    code = _code(text)
+    if code is None or _ALLOWED.search(code):
+        return nothing
+    code = code.upper().replace(" ", "").replace("\t", "").rstrip("\r\n")
     m = _LINE.fullmatch(code)
     if m is None or not code:
         return nothing
-    g, *words = m.groups()
-    values = []
-    for w, v in zip(WORDS, words, strict=True):
-        if v is None:
-            values.append(math.nan)
-            continue
+    g, rest = m.groups()
+    if g is None and not rest:  # nothing after the line number
+        return nothing
+    words = list(_WORD.finditer(rest))
+    if "".join(w[0] for w in words) != rest:  # a letter without a number
+        return nothing
+    letters = [w[1] for w in words]
+    if len(set(letters)) < len(letters):
+        return nothing
+    values = [math.nan] * len(WORDS)
+    for w in words:
+        letter, v = w[1], w[2]
         digits = v.lstrip("+-")
         decimals = len(digits.partition(".")[2])
-        if int(digits.replace(".", "")) >= 2**53 or decimals > 22 or (w == "F" and v[0] == "-"):
+        bad = digits.count(".") > 1 or not digits.replace(".", "")
+        if bad or int(digits.replace(".", "")) >= 2**53 or decimals > 22:
             return nothing
-        values.append(float(v))
+        if letter == "F" and v[0] == "-":
+            return nothing
+        values[WORDS.index(letter)] = float(v)
     return 1, -1 if g is None else int(g), values
 
 
@@ -71,8 +107,30 @@ def test_hand_picked_lines():
         "G4 P1\n",  # G4 is not motion
         "G10 L2 P1\n",
         "G1.0 X1\n",
-        "Y1 X2\n",  # out of order
+        "Y1 X2\n",  # any order
         "X1 X2\n",  # repeated
+        "N10\n",  # a line number alone
+        "N10.5 G1 X1\n",
+        "N10. G1 X1\n",
+        "N G1 X1\n",
+        "N10 N20 G1 X1\n",
+        "G1 N10 X1\n",
+        "G1 X1 (comment) Y2\n",
+        "(comment) G1 X1\n",
+        "G1 X1 (  msg, hello)\n",
+        "G1 X1 (Print,x)\n",
+        "G1 X1 (logopen,f)\n",
+        "G1 X1 (PROBEclose)\n",
+        "G1 X1 (abort,no)\n",
+        "G1 X1 (messages are fine)\n",
+        "G1 X1 (a (nested) one)\n",
+        "G1 X1 (unclosed\n",
+        "G1 X1 ) Y2\n",
+        "G1 X1 (a;b) Y2\n",
+        "G1 X1 ; (msg, no comment here)\n",
+        "(only a comment)\n",
+        "N20 G01 X1. Y2. F1200. (finish pass)\r\n",
+        "G1 X1 (caf\u00e9)\n",
         "G1 X1.2.3\n",
         "G1 X.\n",
         "G1 X-\n",
@@ -100,8 +158,8 @@ def test_hand_picked_lines():
 
 _TOKENS = st.sampled_from(
     ["G", "G0", "G1", "G01", "G2", "G3", "G4", "g1", "X", "Y", "Z", "A", "B", "C", "I", "J", "F",
-     "x", "f", "K", "N", "M2", "-", "+", ".", "0", "7", "12", "3.5", " ", "\t", "(", ";", "\r",
-     "e"]
+     "x", "f", "K", "N", "N10", "M2", "-", "+", ".", "0", "7", "12", "3.5", " ", "\t", "(",
+     ")", "(c)", "(msg,", "(Log", ";", "\r", "e"]
 )  # fmt: skip
 
 

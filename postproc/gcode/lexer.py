@@ -1,23 +1,27 @@
 """The interpreter's fast lane, read: plain motion lines lexed a chunk at a time, compiled.
 
-Nine lines in ten of a CAM program are plain motion (``G1 X12.3456 Y-3.21 F1200``):
-an optional G0-G3 and then X Y Z A B C I J F, each at most once and in that order.
-Such a line goes straight to the motion it names; every other line goes the full
-way (the reader and the block executor), which owns every error. This module
-decides which lines are plain and reads their numbers, for a chunk of lines in one
-compiled pass (in Python, the test and the conversions were 4 us a line, half of
-the interpreter's time).
+Nine lines in ten of a CAM program are plain motion (``N120 G1 X12.3456 Y-3.21 F1200.
+(finish)``): an optional line number, an optional G0-G3 and then X Y Z A B C I J F in
+any order, each at most once, and comments that say nothing to the interpreter. Such
+a line goes straight to the motion it names; every other line goes the full way (the
+reader and the block executor), which owns every error. This module decides which
+lines are plain and reads their numbers, for a chunk of lines in one compiled pass
+(in Python, the test and the conversions were 4 us a line, half of the interpreter's
+time).
 
-A line is plain exactly when, upper-cased and with spaces and tabs removed, it is
-non-empty, at most ``MAX_LINE`` characters long before that, made of letters,
-digits, ``. + -`` and a trailing line end, and of the form above; a G word is
-``G`` then zeros then one digit 0-3; a number is ``[-+]`` then digits and dots.
-Its numbers must also be read here to the same double as Python's ``float``:
-digits and at most one dot, a significand below 2^53 and at most 22 decimals, so
-that one correctly rounded division by an exact power of ten gives the correctly
-rounded value (Clinger's fast path). A line with any other number (an exponent's
-worth of digits, ``1.2.3``, a lone dot) and a line with a negative feed are not
-plain: the full way reads it, or reports it.
+A line is plain exactly when it is at most ``MAX_LINE`` bytes long, all of them ASCII;
+its comments (``( … )``, none nested or left open, and everything after ``;``) are
+none whose text starts, past blanks and in any case, with MSG, DEBUG, PRINT, LOG,
+PROBE or ABORT (the comments that do something); and what is left, upper-cased and
+with spaces and tabs removed, is non-empty, made of letters, digits and ``. + -`` and
+of the form: ``N`` and digits (and ``.`` and digits) optionally, then a G word
+optionally (``G``, zeros, one digit 0-3), then value words, at least one word after
+the line number. A number is ``[-+]`` then digits and dots. Its numbers must also be
+read here to the same double as Python's ``float``: digits and at most one dot, a
+significand below 2^53 and at most 22 decimals, so that one correctly rounded division
+by an exact power of ten gives the correctly rounded value (Clinger's fast path). A
+line with any other number (an exponent's worth of digits, ``1.2.3``, a lone dot) and
+a line with a negative feed are not plain: the full way reads it, or reports it.
 """
 
 from __future__ import annotations
@@ -28,7 +32,9 @@ from ..runtime.compiled import compiled
 from .reader import MAX_LINE
 
 WORDS = "XYZABCIJF"
-"""The value words of a plain line, in the order they must come in."""
+"""The value words of a plain line (in any order), in the order of their values."""
+SPECIAL = ("MSG", "DEBUG", "PRINT", "LOG", "PROBE", "ABORT")
+"""How the comments that do something begin: a line with one is not plain."""
 
 _WORD_SLOT = np.full(128, -1, np.int64)
 for _k, _w in enumerate(WORDS):
@@ -38,28 +44,73 @@ _POW10 = np.array([10.0**k for k in range(23)])
 _EXACT = 1 << 53
 
 
+_SPECIAL = np.zeros((len(SPECIAL), 8), np.uint8)
+for _k, _w in enumerate(SPECIAL):
+    _SPECIAL[_k, : len(_w)] = np.frombuffer(_w.encode(), np.uint8)
+
+
+@compiled(inline="always")
+def _special(buf, p, end, special):  # pragma: no cover - compiled
+    """Whether the comment opening at buf[p] ('(') starts, past blanks, with a word that
+    does something (upper or lower case)."""
+    q = p + 1
+    while q < end and (buf[q] == 32 or buf[q] == 9):
+        q += 1
+    for w in range(special.shape[0]):
+        hit = True
+        for i in range(special.shape[1]):
+            want = special[w, i]
+            if want == 0:
+                break
+            ch = buf[q + i] if q + i < end else 0
+            if 97 <= ch <= 122:
+                ch -= 32
+            if ch != want:
+                hit = False
+                break
+        if hit:
+            return True
+    return False
+
+
 @compiled(inline="always")
 def _plain(code, m, slot_of, pow10, g_out, vals, k):  # pragma: no cover - compiled
     """Line code[:m] (upper case, no blanks): 1 with its G word and values, else 0."""
     pos = 0
-    if code[0] == 71:  # G: zeros, then the motion digit, then no more digits or dots
+    if code[0] == 78:  # N: digits, and a dot and digits (the full way reads the rest)
         q = 1
+        while q < m and 48 <= code[q] <= 57:
+            q += 1
+        if q == 1:
+            return 0
+        if q < m and code[q] == 46:
+            r = q + 1
+            while r < m and 48 <= code[r] <= 57:
+                r += 1
+            if r == q + 1:
+                return 0
+            q = r
+        if q == m:  # a line number alone: the full way
+            return 0
+        pos = q
+    if code[pos] == 71:  # G: zeros, then the motion digit, then no more digits or dots
+        q = pos + 1
         while q < m and (48 <= code[q] <= 57 or code[q] == 46):
             q += 1
-        if q == 1 or code[q - 1] < 48 or code[q - 1] > 51:
+        if q == pos + 1 or code[q - 1] < 48 or code[q - 1] > 51:
             return 0
-        for r in range(1, q - 1):
+        for r in range(pos + 1, q - 1):
             if code[r] != 48:
                 return 0
         g_out[k] = code[q - 1] - 48
         pos = q
-    nxt = 0
+    seen = 0
     while pos < m:
         ch = code[pos]
         slot = slot_of[ch] if ch < 128 else -1
-        if slot < nxt:  # not a value word, or out of order, or repeated
+        if slot < 0 or seen & (1 << slot):  # not a value word, or repeated
             return 0
-        nxt = slot + 1
+        seen |= 1 << slot
         pos += 1
         neg = False
         if pos < m and (code[pos] == 45 or code[pos] == 43):
@@ -89,7 +140,7 @@ def _plain(code, m, slot_of, pow10, g_out, vals, k):  # pragma: no cover - compi
 
 
 @compiled()
-def _lex(buf, ends, max_line, slot_of, pow10, plain, g_out, vals):  # pragma: no cover
+def _lex(buf, ends, max_line, slot_of, pow10, special, plain, g_out, vals):  # pragma: no cover
     """Lines buf[ends[k-1]:ends[k]]: plain[k], and for plain lines g_out[k] (−1: no G
     word) and vals[k] (X Y Z A B C I J F, NaN where absent)."""
     code = np.empty(max_line, np.uint8)
@@ -102,8 +153,27 @@ def _lex(buf, ends, max_line, slot_of, pow10, plain, g_out, vals):  # pragma: no
         if end - start <= max_line:
             m = 0
             ok = True
+            inside = False  # in a ( ) comment
             for p in range(start, end):
                 ch = buf[p]
+                if ch >= 128:
+                    ok = False
+                    break
+                if inside:
+                    if ch == 41:
+                        inside = False
+                    elif ch == 40:  # nested: the full way says so
+                        ok = False
+                        break
+                    continue
+                if ch == 40:
+                    if _special(buf, p, end, special):
+                        ok = False
+                        break
+                    inside = True
+                    continue
+                if ch == 59:  # ';': the rest of the line is a comment
+                    break
                 if ch == 32 or ch == 9:
                     continue
                 if 97 <= ch <= 122:
@@ -123,7 +193,7 @@ def _lex(buf, ends, max_line, slot_of, pow10, plain, g_out, vals):  # pragma: no
                 m += 1
             while m > 0 and (code[m - 1] == 13 or code[m - 1] == 10):
                 m -= 1
-            if ok and m > 0:
+            if ok and m > 0 and not inside:
                 plain[k] = _plain(code, m, slot_of, pow10, g_out, vals, k)
         start = end
 
@@ -138,5 +208,5 @@ def lex(lines: list[bytes]) -> tuple[list[int], list[int], list[list[float]]]:
     plain = np.empty(n, np.int8)
     g = np.empty(n, np.int8)
     vals = np.empty((n, len(WORDS)))
-    _lex(buf, ends, MAX_LINE, _WORD_SLOT, _POW10, plain, g, vals)
+    _lex(buf, ends, MAX_LINE, _WORD_SLOT, _POW10, _SPECIAL, plain, g, vals)
     return plain.tolist(), g.tolist(), vals.tolist()
