@@ -272,6 +272,7 @@ class Job:
             "clearance_min": None if math.isinf(st.clearance_min) else st.clearance_min,
             "clearance_bound": None if math.isinf(st.clearance_bound) else st.clearance_bound,
             "violations": [s.as_dict() for s in r.spans],
+            "violation_count": st.violation_count,
             "warnings": r.warnings,
             "tools": {
                 "count": r.tool_count,

@@ -407,7 +407,7 @@ def summary_of(report: dict[str, Any]) -> dict[str, Any]:
     violations and warnings, its duration and samples."""
     return {
         "fits": report.get("fits"),
-        "violations": len(report.get("violations") or ()),
+        "violations": report.get("violation_count", len(report.get("violations") or ())),
         "warnings": len(report.get("warnings") or ()),
         "duration_s": report.get("duration_s"),
         "samples": report.get("samples"),

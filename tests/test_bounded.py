@@ -340,3 +340,23 @@ def test_the_cli_stops_before_the_disk_reserve(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert f"{out}: error: the disk has" in err and "kept free" in err
     assert not out.exists() and not out.with_name(out.name + ".part").exists()
+
+
+def test_violations_past_those_kept_are_counted_not_listed(monkeypatch, paper):
+    """A program in and out of the stroke many times: the report lists the first spans
+    and counts them all (a list of every one grew without bound)."""
+    from postproc.checks import limits
+    from postproc.pipeline import Job, Options
+
+    program = "G21 G90\n" + "G0 Z-70\nG0 Z50\n" * 8 + "M2\n"
+    counts = {}
+    for kept in (1000, 3):
+        monkeypatch.setattr(limits, "SPANS_KEPT", kept)
+        job = Job(program, paper, Options(), text=True)
+        for _ in job.frames():
+            pass
+        report = job.report()
+        counts[kept] = (len(report["violations"]), report["violation_count"])
+    listed_all, total = counts[1000]
+    assert listed_all == total >= 8  # every dive below the stroke is one span at least
+    assert counts[3] == (3, total)

@@ -30,6 +30,8 @@ from ..machine import kinematics as kin
 from ..machine.kernels import angular_row, leg_vector, segment_gap, singular_extremes
 from ..runtime.compiled import compiled
 
+SPANS_KEPT = 1000
+"""Violation spans a report lists (the first that end); past them they are counted."""
 COND_ANCHOR = 32
 GAP_ANCHOR = 32
 
@@ -256,6 +258,8 @@ class Stats:
     """Certified lower bound of the leg-axis distance over every sample."""
     pose_min: NDArray[np.float64] = field(default_factory=lambda: np.full(6, np.inf))
     pose_max: NDArray[np.float64] = field(default_factory=lambda: np.full(6, -np.inf))
+    violation_count: int = 0
+    """Every violation span, also those past the ``SPANS_KEPT`` listed."""
 
 
 def limits_of(machine: Machine) -> dict[str, float]:
@@ -280,6 +284,7 @@ class Checker:
         self.limits = limits_of(machine)
         self.stats = Stats()
         self.spans: list[Span] = []
+        self.span_count = 0
         self._open: dict[tuple, _Open] = {}
         # each leg's last three lengths, newest first (NaN: no such sample yet)
         self._hist = np.full((6, 3), np.nan)
@@ -473,7 +478,7 @@ class Checker:
         """
         if not hot:
             for key in [k for k in self._open if k[0] == quantity and k[2] == low]:
-                self.spans.append(self._open.pop(key).span)
+                self._close(self._open.pop(key).span)
             return
         if value.ndim == 1:
             value = value[None]
@@ -485,12 +490,12 @@ class Checker:
             opened = self._open.pop(key, None)
             if not len(idx):
                 if opened is not None:
-                    self.spans.append(opened.span)
+                    self._close(opened.span)
                 continue
             cut = np.flatnonzero(np.diff(idx) > 1) + 1
             runs = np.split(idx, cut)
             if opened is not None and not (runs[0][0] == 0 and opened.last_k == self._k0 - 1):
-                self.spans.append(opened.span)
+                self._close(opened.span)
                 opened = None
             for r_i, run in enumerate(runs):
                 vals = value[col, run]
@@ -524,13 +529,21 @@ class Checker:
                 if run[-1] == n - 1:
                     self._open[key] = _Open(sp, self._k0 + n - 1)
                 else:
-                    self.spans.append(sp)
+                    self._close(sp)
+
+    def _close(self, span: Span) -> None:
+        """A span has ended: kept if fewer than ``SPANS_KEPT`` are, counted always."""
+        self.span_count += 1
+        if len(self.spans) < SPANS_KEPT:
+            self.spans.append(span)
 
     def finish(self) -> list[Span]:
-        """Close open spans; all spans in time order."""
+        """Close open spans; the spans kept, in time order (``span_count`` says how
+        many there were)."""
         for op in self._open.values():
-            self.spans.append(op.span)
+            self._close(op.span)
         self._open.clear()
+        self.stats.violation_count = self.span_count
         return sorted(self.spans, key=lambda s: (s.t_start, s.quantity, s.leg or 0))
 
 

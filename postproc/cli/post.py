@@ -108,7 +108,7 @@ def run_post(args: argparse.Namespace) -> int:
     if args.report:
         _write_json(args.report, report)
     if envelope is not None:
-        verdict = "fits" if report["fits"] else f"{len(report['violations'])} violations"
+        verdict = "fits" if report["fits"] else f"{report['violation_count']:,} violations"
         plot_extensions(
             args.plot,
             envelope,
@@ -170,7 +170,7 @@ def _summary(r: dict, written: list[str]) -> str:
         lines.append("  fits the machine")
     else:
         v = r["violations"]
-        lines.append(f"  {len(v)} violations:")
+        lines.append(f"  {r['violation_count']:,} violations:")
         for s in v[:10]:
             who = (
                 f"legs {s['pair'][0]}-{s['pair'][1]}"
@@ -181,8 +181,8 @@ def _summary(r: dict, written: list[str]) -> str:
                 f"    line {s['line']}: {who} {s['quantity']} {s['worst']:.4g} "
                 f"(limit {s['limit']:g}) at t {s['t_start']:.3f}..{s['t_end']:.3f} s"
             )
-        if len(v) > 10:
-            lines.append(f"    ... and {len(v) - 10} more (see --report)")
+        if r["violation_count"] > 10:
+            lines.append(f"    ... and {r['violation_count'] - 10:,} more (see --report)")
     for path in written:
         lines.append(f"  wrote {path}")
     for w in r["warnings"]:
