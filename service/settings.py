@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from postproc.output.sinks import DISK_RESERVE
+from postproc.output.disk import DISK_RESERVE
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
 HEARTBEAT_S = 0.5

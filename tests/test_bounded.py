@@ -331,10 +331,9 @@ def test_sigterm_removes_the_partial_output(tmp_path):
 
 
 def test_the_cli_stops_before_the_disk_reserve(tmp_path, monkeypatch, capsys):
-    from postproc.output import sinks
+    from postproc.output import disk
 
-    monkeypatch.setattr(sinks, "DISK_RESERVE", 1 << 62)  # more than any disk has
-    monkeypatch.setattr(sinks.check_disk, "__defaults__", (1 << 62,))
+    monkeypatch.setattr(disk, "DISK_RESERVE", 1 << 62)  # more than any disk has
     out = tmp_path / "legs.csv"
     assert main(["post", "-o", str(out)]) == 2
     err = capsys.readouterr().err

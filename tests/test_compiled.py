@@ -363,7 +363,7 @@ def test_a_stale_compile_plan_only_loses_the_head_start(tmp_path, monkeypatch):
     the command compiles what it calls, as without a plan."""
     import json
 
-    from postproc.gcode import lexer
+    from postproc.gcode import lexer_compiled as lexer
     from postproc.runtime import precompile
 
     stale = tmp_path / "kernels.json"
@@ -371,10 +371,10 @@ def test_a_stale_compile_plan_only_loses_the_head_start(tmp_path, monkeypatch):
         json.dumps(
             {
                 "post": [
-                    ["postproc.gcode.lexer:_gone", "(float64,)", 1.0],
+                    ["postproc.gcode.lexer_compiled:_gone", "(float64,)", 1.0],
                     ["postproc.nowhere:_lex", "(float64,)", 1.0],
-                    ["postproc.gcode.lexer:_lex", "(NoSuchType,)", 1.0],
-                    ["postproc.gcode.lexer:_lex", "(float64, float64)", 1.0],
+                    ["postproc.gcode.lexer_compiled:_lex", "(NoSuchType,)", 1.0],
+                    ["postproc.gcode.lexer_compiled:_lex", "(float64, float64)", 1.0],
                     "not an entry",
                 ]
             }

@@ -219,3 +219,35 @@ def test_the_legs_are_those_written_before_the_move(tmp_path):
         legs, poses = tmp_path / f"{name}.npy", tmp_path / f"{name}-poses.npy"
         assert main(["post", str(program), "-o", str(legs), "--poses", str(poses)]) == 0
         assert (_sha(legs), _sha(poses)) == BEFORE_THE_MOVE[name], name
+
+
+def _loaded_after(code: str) -> tuple[bool, bool]:
+    """(numpy loaded, numba loaded) in a fresh process after ``code``."""
+    probe = f"import sys\n{code}\nprint('numpy' in sys.modules, 'numba' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    numpy, numba = out.stdout.split()[-2:]
+    return numpy == "True", numba == "True"
+
+
+def test_help_loads_neither_numpy_nor_the_compiler(tmp_path):
+    code = (
+        "from postproc.cli.main import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass"
+    )
+    assert _loaded_after(code) == (False, False)
+
+
+def test_a_short_parse_loads_no_compiled_code_and_a_long_one_does(tmp_path):
+    """A program of a few lines is read in Python; past the lexer's PYTHON_LINES the
+    compiled reader takes over (and reads the same moves)."""
+    from postproc.gcode.lexer import PYTHON_LINES
+
+    short, long = tmp_path / "short.ngc", tmp_path / "long.ngc"
+    short.write_text("N10 G1 X1 F100 (cut)\nG1 X2\nM2\n")
+    long.write_text(
+        "".join(f"N{k} G1 X{k % 7}.5 Y-{k % 3} F300.\n" for k in range(PYTHON_LINES * 2))
+    )
+    parse = "from postproc.cli.main import main\nmain(['parse', {!r}])"
+    assert _loaded_after(parse.format(str(short)))[1] is False
+    assert _loaded_after(parse.format(str(long)))[1] is True

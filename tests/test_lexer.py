@@ -1,5 +1,6 @@
-"""The compiled lexer of plain motion lines, against a second reading written here with
-regular expressions and Python's float."""
+"""The fast lane's readers of plain motion lines (compiled, and in Python for a run's
+first lines), against a third reading written here with regular expressions and
+Python's float."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import re
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from postproc.gcode.lexer import SPECIAL, WORDS, lex
+from postproc.gcode import lexer_compiled
+from postproc.gcode.lexer import SPECIAL, WORDS, lex_python
 from postproc.gcode.reader import MAX_LINE
 
 _NUM = r"([-+]?(?:\d+\.?\d*|\.\d+))"
@@ -85,12 +87,14 @@ def same(a: list[float], b: list[float]) -> bool:
 
 
 def check(lines: list[str]) -> None:
-    plain, g, vals = lex([t.encode("utf-8") for t in lines])
-    for k, text in enumerate(lines):
-        want = reference(text)
-        assert (plain[k], g[k] if plain[k] else -1) == want[:2], text
-        if plain[k]:
-            assert same(vals[k], want[2]), (text, vals[k], want[2])
+    raw = [t.encode("utf-8") for t in lines]
+    for lex in (lexer_compiled.lex, lex_python):
+        plain, g, vals = lex(raw)
+        for k, text in enumerate(lines):
+            want = reference(text)
+            assert (plain[k], g[k] if plain[k] else -1) == want[:2], (lex, text)
+            if plain[k]:
+                assert same(vals[k], want[2]), (lex, text, vals[k], want[2])
 
 
 def test_hand_picked_lines():
@@ -131,6 +135,7 @@ def test_hand_picked_lines():
         "(only a comment)\n",
         "N20 G01 X1. Y2. F1200. (finish pass)\r\n",
         "G1 X1 (caf\u00e9)\n",
+        "G1 X1 ; caf\u00e9\n",
         "G1 X1.2.3\n",
         "G1 X.\n",
         "G1 X-\n",
@@ -152,8 +157,9 @@ def test_hand_picked_lines():
         "G1 X" + "1" * 300 + "\n",
     ]
     check(lines)
-    plain, g, vals = lex([lines[0].encode("utf-8")])
-    assert plain == [1] and g == [1] and vals[0][:3] == [12.3456, -3.21, 0.5]
+    for lex in (lexer_compiled.lex, lex_python):
+        plain, g, vals = lex([lines[0].encode("utf-8")])
+        assert plain == [1] and g == [1] and vals[0][:3] == [12.3456, -3.21, 0.5]
 
 
 _TOKENS = st.sampled_from(

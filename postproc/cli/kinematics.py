@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from contextlib import contextmanager
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
-import numpy as np
-
-from .. import machine as machine_mod
 from ..errors import InputError
-from ..machine import kinematics as kin
-from ..output import csvtable
-from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS
+from ..output.columns import LEG_COLUMNS, POSE_COLUMNS
+
+if TYPE_CHECKING:
+    import numpy as np
 
 EXTENSION_COLUMNS = tuple(f"e{i}" for i in range(1, 7))
 
@@ -66,6 +65,12 @@ def register_ik(sub: argparse._SubParsersAction) -> None:
 
 
 def _ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .. import machine as machine_mod
+    from ..machine import kinematics as kin
+    from ..output import csvtable
+
     m = machine_mod.load(args.machine)
     header = EXTENSION_COLUMNS if args.extension else LEG_COLUMNS
     offset = m.retracted if args.extension else 0.0
@@ -86,7 +91,7 @@ def _ik(args: argparse.Namespace) -> int:
 
 
 def _check_finite(values: list[float], option: str) -> None:
-    if not np.all(np.isfinite(values)):
+    if not all(math.isfinite(v) for v in values):
         raise InputError("values must be finite numbers", option)
 
 
@@ -117,6 +122,12 @@ def register_fk(sub: argparse._SubParsersAction) -> None:
 
 
 def _fk(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .. import machine as machine_mod
+    from ..machine import kinematics as kin
+    from ..output import csvtable
+
     m = machine_mod.load(args.machine)
     failed = 0
     total = 0

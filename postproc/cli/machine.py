@@ -5,10 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .. import machine as machine_mod
-from ..checks import limits as checks
 from ..errors import InputError
-from ..machine import kinematics as kin
 
 
 def register_machine(sub: argparse._SubParsersAction) -> None:
@@ -26,11 +23,17 @@ def register_machine(sub: argparse._SubParsersAction) -> None:
 
 
 def _machine_show(args: argparse.Namespace) -> int:
+    from .. import machine as machine_mod
+
     sys.stdout.write(machine_mod.load(args.name).to_toml())
     return 0
 
 
 def _machine_check(args: argparse.Namespace) -> int:
+    from .. import machine as machine_mod
+    from ..checks import limits as checks
+    from ..machine import kinematics as kin
+
     m = machine_mod.load(args.name)
     problems = checks.home_report(m)
     if problems:
@@ -47,6 +50,8 @@ def _machine_check(args: argparse.Namespace) -> int:
 
 
 def _machine_list(args: argparse.Namespace) -> int:
+    from .. import machine as machine_mod
+
     for name in machine_mod.presets():
         print(f"{name}\t{machine_mod.load(name).spec.description}")
     return 0

@@ -28,8 +28,6 @@ from typing import Any
 
 from .. import __version__
 from ..errors import InputError, Refused
-from ..runtime import precompile
-from ..runtime.compiling import done_compiling, expect_compiling, report_compiling
 
 _NEGATIVE = re.compile(r"-\.?\d")
 """A word that starts as a negative number does (``-70,0,0``, ``-.5,1``, ``-1e3``)."""
@@ -62,13 +60,19 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; bad input exits 2 with ``FILE:LINE:COL: error: MESSAGE``."""
     args = build_parser().parse_args(argv)
-    report_compiling()
+    group = getattr(args, "kernels", None)
+    compiles = group is not None or getattr(args, "compiles", False)
+    if compiles:  # a command that runs kernels says so when they compile (first runs)
+        from ..runtime.compiling import report_compiling
+
+        report_compiling()
     hook = sys.unraisablehook
     sys.unraisablehook = _Redeliver(hook)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminated)  # unwinds: partial outputs are removed
     try:
-        _compile_ahead(getattr(args, "kernels", None))
+        if group is not None:
+            _compile_ahead(group)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(exc, file=sys.stderr)
@@ -91,8 +95,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _internal(exc)
     finally:
         sys.unraisablehook = hook
-        precompile.stop()
-        done_compiling()
+        if group is not None:
+            from ..runtime import precompile
+
+            precompile.stop()
+        if compiles:
+            from ..runtime.compiling import done_compiling
+
+            done_compiling()
 
 
 INTERNAL = 3
@@ -130,11 +140,14 @@ HELPERS = "HEXAPOD_COMPILE_HELPERS"
 """Environment: the most helper processes a first run starts (unset: one per core)."""
 
 
-def _compile_ahead(group: str | None) -> None:
+def _compile_ahead(group: str) -> None:
     """On a first run of a command that plans (its kernel ``group``), start the helpers
     that compile its kernels alongside it, and say what it is waiting for."""
+    from ..runtime import precompile
+    from ..runtime.compiling import expect_compiling
+
     most = _helpers_allowed()
-    left = precompile.pending(group) if group else []
+    left = precompile.pending(group)
     if left:
         helpers = precompile.helpers_for(left, most)
         expect_compiling(left, 1 + helpers)

@@ -7,12 +7,14 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..canbus.bus import BusConfig, resolve
 from ..errors import InputError
 from ..gcode.budget import MAX_WORK
-from ..motion.fixture import Fixture
+
+if TYPE_CHECKING:
+    from ..motion.fixture import Fixture
 
 
 def add_bus_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,6 +55,8 @@ def add_fixture_argument(p: argparse.ArgumentParser) -> None:
 
 def fixture_of(args: argparse.Namespace) -> Fixture:
     """The parsed ``--fixture`` (the identity when not given)."""
+    from ..motion.fixture import Fixture
+
     return Fixture.parse(args.fixture) if args.fixture else Fixture()
 
 

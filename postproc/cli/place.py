@@ -6,14 +6,14 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .. import machine as machine_mod
 from ..errors import InputError
-from ..motion.trajectory import RATE_HZ
-from ..pipeline import Job, Options
-from ..placement import Bounds, Placement, place
 from .options import add_gcode_arguments, gcode_options_of
 from .post import DEMO, workers_for
+
+if TYPE_CHECKING:
+    from ..placement import Placement
 
 
 def register_place(sub: argparse._SubParsersAction) -> None:
@@ -67,6 +67,11 @@ def _range(text: str | None, name: str) -> tuple[float, float] | None:
 
 def run_place(args: argparse.Namespace) -> int:
     """Search, verify, print; exit 0 if the placement fits, 1 if none found does."""
+    from .. import machine as machine_mod
+    from ..motion.trajectory import RATE_HZ
+    from ..pipeline import Job, Options
+    from ..placement import Bounds, place
+
     if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
         raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")
     program = Path(args.program) if args.program else DEMO

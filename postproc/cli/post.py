@@ -7,13 +7,14 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .. import machine as machine_mod
 from ..errors import InputError
-from ..motion.trajectory import RATE_HZ
-from ..output.sinks import LEG_COLUMNS, POSE_COLUMNS, Sink, check_disk, open_sink
-from ..pipeline import Job, Options
+from ..output.columns import LEG_COLUMNS, POSE_COLUMNS
 from .options import add_fixture_argument, add_gcode_arguments, fixture_of, gcode_options_of
+
+if TYPE_CHECKING:
+    from ..output.sinks import Sink
 
 DEMO = Path(__file__).parents[1] / "demo" / "pocket.ngc"
 
@@ -64,7 +65,12 @@ def register_post(sub: argparse._SubParsersAction) -> None:
 
 def run_post(args: argparse.Namespace) -> int:
     """Run the job, write what was asked, print a summary; the exit status says if it fits."""
+    from .. import machine as machine_mod
+    from ..motion.trajectory import RATE_HZ
+    from ..output.disk import check_disk
     from ..output.plot import Envelope, plot_extensions
+    from ..output.sinks import open_sink
+    from ..pipeline import Job, Options
 
     if args.rate is not None and not (RATE_HZ[0] <= args.rate <= RATE_HZ[1]):
         raise InputError(f"--rate must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz", "--rate")

@@ -8,9 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .. import machine as machine_mod
 from ..errors import InputError
-from ..pipeline import Options, checked_job
 from .options import (
     add_bus_arguments,
     add_fixture_argument,
@@ -22,6 +20,8 @@ from .options import (
 
 if TYPE_CHECKING:
     from ..canbus.master import MasterConfig
+    from ..machine import Machine
+    from ..pipeline import Options
 
 
 def add_master_arguments(p: argparse.ArgumentParser) -> None:
@@ -116,9 +116,12 @@ def master_config_of(args: argparse.Namespace, lockstep: bool = False) -> Master
     )
 
 
-def job_of(args: argparse.Namespace) -> tuple[machine_mod.Machine, Options]:
+def job_of(args: argparse.Namespace) -> tuple[Machine, Options]:
     """The machine and job options of ``--machine``, ``--rate``, ``--fixture`` and the
     G-code arguments."""
+    from .. import machine as machine_mod
+    from ..pipeline import Options
+
     m = machine_mod.load(args.machine)
     if args.rate is not None and not (0 < args.rate <= 10_000):
         raise InputError("--rate must be 0..10000 Hz", "--rate")
@@ -130,6 +133,7 @@ def _stream(args: argparse.Namespace) -> int:
     from ..canbus.bus import open_bus
     from ..canbus.master import Master, StreamError
     from ..checks.tracking import Tracker, stream_tracked
+    from ..pipeline import checked_job
 
     m, opts = job_of(args)
     job = checked_job(args.program, m, opts)

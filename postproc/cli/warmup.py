@@ -20,8 +20,6 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 
 def register_warmup(sub: argparse._SubParsersAction) -> None:
     """Adds ``hexapod warmup``."""
@@ -106,7 +104,10 @@ def _warm(target: str) -> float:
 def warm_post() -> None:
     """The main job's kernels: the demo program posted, with its worker processes (so
     they compile side by side), every output the post can write."""
+    import numpy as np
+
     from .. import machine as machine_mod
+    from ..gcode import lexer_compiled
     from ..machine.kinematics import leg_distances
     from ..machine.rotation import rpy_from_matrix
     from .main import main
@@ -117,6 +118,7 @@ def warm_post() -> None:
             main(["post", "--jobs", "2", "-o", str(out / "l.npy"), "--poses", str(out / "p.npy")])
             main(["ik", "--pose", "0", "0", "50", "1", "-2", "3"])
             main(["fk", "--legs", *["450"] * 6])
+    lexer_compiled.lex([b"N10 G1 X1 F100 (a long program's lines)\n"])  # past the first
     rpy_from_matrix(np.eye(3))  # what the simulator's and the tests' poses go through
     leg_distances(machine_mod.load("paper"), np.zeros((1, 6)))
 

@@ -8,14 +8,13 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from .. import machine as machine_mod
 from ..errors import InputError
-from ..workspace import CELLS, TILT_STEPS, TOLERANCE, workspace
-from ..workspace.mesh import write_stl
+from ..workspace import CELLS, TILT_STEPS, TOLERANCE
+
+if TYPE_CHECKING:
+    import numpy as np
 
 MAX_CELLS = 250
 """The finest grid: memory grows as its cube (some 1.5 GB at 250 on a cube-shaped volume)."""
@@ -77,6 +76,8 @@ def register_workspace(sub: argparse._SubParsersAction) -> None:
 
 def orientation_of(text: str | None, option: str = "--orientation") -> np.ndarray | None:
     """ROLL,PITCH,YAW (deg) as an array, or None when not given."""
+    import numpy as np
+
     if text is None:
         return None
     try:
@@ -90,6 +91,10 @@ def orientation_of(text: str | None, option: str = "--orientation") -> np.ndarra
 
 def run_workspace(args: argparse.Namespace) -> int:
     """Map the workspace; print it, and write the plot and the mesh if asked."""
+    from .. import machine as machine_mod
+    from ..workspace import workspace
+    from ..workspace.mesh import write_stl
+
     orientation = orientation_of(args.orientation)
     if not (args.tolerance > 0 and math.isfinite(args.tolerance)):
         raise InputError(

@@ -10,17 +10,19 @@ stays flat however long it is). Options are those of :class:`Interpreter`:
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Iterator
 from os import PathLike
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..canon import Move
 from .errors import GCodeError, GCodeWarning
-from .interpreter import Interpreter
-from .parameters import read_var_file, write_var_file
-from .source import FileSource, TextSource
-from .tools import Tool, ToolTable, read_tool_table, tool_table_of
+
+if TYPE_CHECKING:
+    from ..canon import Move
+    from .interpreter import Interpreter
+    from .parameters import read_var_file, write_var_file
+    from .tools import Tool, ToolTable, read_tool_table, tool_table_of
 
 __all__ = [
     "GCodeError",
@@ -36,12 +38,37 @@ __all__ = [
     "write_var_file",
 ]
 
+_LAZY = {
+    "Interpreter": "interpreter",
+    "read_var_file": "parameters",
+    "write_var_file": "parameters",
+    "Tool": "tools",
+    "ToolTable": "tools",
+    "read_tool_table": "tools",
+    "tool_table_of": "tools",
+}
+"""Public names loaded at their first use, so that a command that only builds its
+options (``hexapod --help``) does not load the interpreter."""
+
+
+def __getattr__(name: str) -> Any:
+    """The public names of :data:`_LAZY`, from their modules."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
 
 def parse_text(
     text: str, source: str = "<text>", folder: str | PathLike[str] | None = None, **options: Any
 ) -> Iterator[Move]:
     """Canonical moves of a program given as a string (a leading byte-order mark dropped);
     ``folder`` is where its subroutine files are looked for first."""
+    from .interpreter import Interpreter
+    from .source import TextSource
+
     src = TextSource(text, source, Path(folder) if folder is not None else None)
     return Interpreter(source, **options).run(src)
 
@@ -52,6 +79,9 @@ def parse_file(
     """Canonical moves of a program file, read a chunk at a time as they are consumed;
     its subroutine files are looked for in its own folder first unless ``own_folder``
     is False (a server's folder of uploads is nobody's library)."""
+    from .interpreter import Interpreter
+    from .source import FileSource
+
     src = FileSource(path)  # (opened at its first read: errors come as the moves are read)
     if not own_folder:
         src.folder = None

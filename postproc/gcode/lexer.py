@@ -5,9 +5,9 @@ Nine lines in ten of a CAM program are plain motion (``N120 G1 X12.3456 Y-3.21 F
 any order, each at most once, and comments that say nothing to the interpreter. Such
 a line goes straight to the motion it names; every other line goes the full way (the
 reader and the block executor), which owns every error. This module decides which
-lines are plain and reads their numbers, for a chunk of lines in one compiled pass
-(in Python, the test and the conversions were 4 us a line, half of the interpreter's
-time).
+lines are plain and reads their numbers, a chunk of lines at a time: in Python for a
+run's first ``PYTHON_LINES`` lines (a short program then never loads the compiler),
+compiled (:mod:`.lexer_compiled`) after them. The two read every line alike.
 
 A line is plain exactly when it is at most ``MAX_LINE`` bytes long, all of them ASCII;
 its comments (``( … )``, none nested or left open, and everything after ``;``) are
@@ -26,187 +26,113 @@ a line with a negative feed are not plain: the full way reads it, or reports it.
 
 from __future__ import annotations
 
-import numpy as np
+import math
+import re
 
-from ..runtime.compiled import compiled
 from .reader import MAX_LINE
 
 WORDS = "XYZABCIJF"
 """The value words of a plain line (in any order), in the order of their values."""
 SPECIAL = ("MSG", "DEBUG", "PRINT", "LOG", "PROBE", "ABORT")
 """How the comments that do something begin: a line with one is not plain."""
+PYTHON_LINES = 4096
+"""Lines read in Python before the compiled reader takes over (loading it costs about
+what reading this many lines in Python does)."""
 
-_WORD_SLOT = np.full(128, -1, np.int64)
-for _k, _w in enumerate(WORDS):
-    _WORD_SLOT[ord(_w)] = _k
-_POW10 = np.array([10.0**k for k in range(23)])
-"""10^0..10^22: each exactly a double."""
-_EXACT = 1 << 53
-
-
-_SPECIAL = np.zeros((len(SPECIAL), 8), np.uint8)
-for _k, _w in enumerate(SPECIAL):
-    _SPECIAL[_k, : len(_w)] = np.frombuffer(_w.encode(), np.uint8)
-
-
-@compiled(inline="always")
-def _special(buf, p, end, special):  # pragma: no cover - compiled
-    """Whether the comment opening at buf[p] ('(') starts, past blanks, with a word that
-    does something (upper or lower case)."""
-    q = p + 1
-    while q < end and (buf[q] == 32 or buf[q] == 9):
-        q += 1
-    for w in range(special.shape[0]):
-        hit = True
-        for i in range(special.shape[1]):
-            want = special[w, i]
-            if want == 0:
-                break
-            ch = buf[q + i] if q + i < end else 0
-            if 97 <= ch <= 122:
-                ch -= 32
-            if ch != want:
-                hit = False
-                break
-        if hit:
-            return True
-    return False
-
-
-@compiled(inline="always")
-def _plain(code, m, slot_of, pow10, g_out, vals, k):  # pragma: no cover - compiled
-    """Line code[:m] (upper case, no blanks): 1 with its G word and values, else 0."""
-    pos = 0
-    if code[0] == 78:  # N: digits, and a dot and digits (the full way reads the rest)
-        q = 1
-        while q < m and 48 <= code[q] <= 57:
-            q += 1
-        if q == 1:
-            return 0
-        if q < m and code[q] == 46:
-            r = q + 1
-            while r < m and 48 <= code[r] <= 57:
-                r += 1
-            if r == q + 1:
-                return 0
-            q = r
-        if q == m:  # a line number alone: the full way
-            return 0
-        pos = q
-    if code[pos] == 71:  # G: zeros, then the motion digit, then no more digits or dots
-        q = pos + 1
-        while q < m and (48 <= code[q] <= 57 or code[q] == 46):
-            q += 1
-        if q == pos + 1 or code[q - 1] < 48 or code[q - 1] > 51:
-            return 0
-        for r in range(pos + 1, q - 1):
-            if code[r] != 48:
-                return 0
-        g_out[k] = code[q - 1] - 48
-        pos = q
-    seen = 0
-    while pos < m:
-        ch = code[pos]
-        slot = slot_of[ch] if ch < 128 else -1
-        if slot < 0 or seen & (1 << slot):  # not a value word, or repeated
-            return 0
-        seen |= 1 << slot
-        pos += 1
-        neg = False
-        if pos < m and (code[pos] == 45 or code[pos] == 43):
-            neg = code[pos] == 45
-            pos += 1
-        mant = 0
-        decimals = 0
-        digits = 0
-        dots = 0
-        while pos < m and (48 <= code[pos] <= 57 or code[pos] == 46):
-            if code[pos] == 46:
-                dots += 1
-            else:
-                digits += 1
-                if mant < _EXACT:
-                    mant = mant * 10 + (code[pos] - 48)
-                if dots:
-                    decimals += 1
-            pos += 1
-        if digits == 0 or dots > 1 or mant >= _EXACT or decimals > 22:
-            return 0
-        if neg and slot == 8:  # a negative feed: the full way reports it
-            return 0
-        v = mant / pow10[decimals]
-        vals[k, slot] = -v if neg else v
-    return 1
-
-
-@compiled()
-def _lex(buf, ends, max_line, slot_of, pow10, special, plain, g_out, vals):  # pragma: no cover
-    """Lines buf[ends[k-1]:ends[k]]: plain[k], and for plain lines g_out[k] (−1: no G
-    word) and vals[k] (X Y Z A B C I J F, NaN where absent)."""
-    code = np.empty(max_line, np.uint8)
-    start = 0
-    for k in range(len(ends)):
-        end = ends[k]
-        plain[k] = 0
-        g_out[k] = -1
-        vals[k, :] = np.nan
-        if end - start <= max_line:
-            m = 0
-            ok = True
-            inside = False  # in a ( ) comment
-            for p in range(start, end):
-                ch = buf[p]
-                if ch >= 128:
-                    ok = False
-                    break
-                if inside:
-                    if ch == 41:
-                        inside = False
-                    elif ch == 40:  # nested: the full way says so
-                        ok = False
-                        break
-                    continue
-                if ch == 40:
-                    if _special(buf, p, end, special):
-                        ok = False
-                        break
-                    inside = True
-                    continue
-                if ch == 59:  # ';': the rest of the line is a comment
-                    break
-                if ch == 32 or ch == 9:
-                    continue
-                if 97 <= ch <= 122:
-                    ch -= 32
-                elif not (
-                    48 <= ch <= 57
-                    or 65 <= ch <= 90
-                    or ch == 46
-                    or ch == 43
-                    or ch == 45
-                    or ch == 13
-                    or ch == 10
-                ):
-                    ok = False
-                    break
-                code[m] = ch
-                m += 1
-            while m > 0 and (code[m - 1] == 13 or code[m - 1] == 10):
-                m -= 1
-            if ok and m > 0 and not inside:
-                plain[k] = _plain(code, m, slot_of, pow10, g_out, vals, k)
-        start = end
+_NOTHING = (0, -1, (math.nan,) * len(WORDS))
+_CODE = re.compile(
+    rb"(?:N[0-9]+(?:\.[0-9]+)?)?(?:G0*([0-3])(?![0-9.]))?((?:[XYZABCIJF][-+]?[0-9.]*)*)"
+)
+_WORD = re.compile(rb"([XYZABCIJF])([-+]?)([0-9.]*)")
+_OTHER = re.compile(rb"[^0-9A-Z.+\-\r\n]")
+_SPECIAL = tuple(w.encode() for w in SPECIAL)
+_read = 0  # lines this process has read in Python
+_compiled = None  # the compiled reader, once loaded
 
 
 def lex(lines: list[bytes]) -> tuple[list[int], list[int], list[list[float]]]:
     """For each line (bytes, as the source read them): 1 if plain (else 0), its G word's
     digit (−1: none) and its values (X Y Z A B C I J F, NaN where absent), as lists for
     the interpreter's loop. A byte outside ASCII makes a line not plain."""
-    n = len(lines)
-    ends = np.cumsum(np.fromiter(map(len, lines), np.int64, n))
-    buf = np.frombuffer(b"".join(lines), np.uint8)
-    plain = np.empty(n, np.int8)
-    g = np.empty(n, np.int8)
-    vals = np.empty((n, len(WORDS)))
-    _lex(buf, ends, MAX_LINE, _WORD_SLOT, _POW10, _SPECIAL, plain, g, vals)
-    return plain.tolist(), g.tolist(), vals.tolist()
+    global _read, _compiled
+    if _compiled is None and _read + len(lines) <= PYTHON_LINES:
+        _read += len(lines)
+        return lex_python(lines)
+    if _compiled is None:
+        from . import lexer_compiled
+
+        _compiled = lexer_compiled.lex
+    return _compiled(lines)
+
+
+def lex_python(lines: list[bytes]) -> tuple[list[int], list[int], list[list[float]]]:
+    """:func:`lex` in Python (what it does for a run's first lines)."""
+    plain, g, vals = [], [], []
+    for line in lines:
+        p, gw, v = _line(line)
+        plain.append(p)
+        g.append(gw)
+        vals.append(list(v))
+    return plain, g, vals
+
+
+def _line(raw: bytes) -> tuple[int, int, tuple[float, ...]]:
+    """One line read as the module's rule says, in Python."""
+    if len(raw) > MAX_LINE or not raw.isascii():
+        return _NOTHING
+    code = _uncommented(raw)
+    if code is None:
+        return _NOTHING
+    code = code.upper().translate(None, b" \t").rstrip(b"\r\n")
+    if not code or _OTHER.search(code):
+        return _NOTHING
+    m = _CODE.fullmatch(code)
+    if m is None:
+        return _NOTHING
+    g, rest = m.groups()
+    if g is None and not rest:  # a line number alone
+        return _NOTHING
+    values = [math.nan] * len(WORDS)
+    seen = set()
+    for w in _WORD.finditer(rest):
+        letter, sign, digits = w.groups()
+        if letter in seen or not _exact(digits) or (letter == b"F" and sign == b"-"):
+            return _NOTHING
+        seen.add(letter)
+        values[WORDS.index(letter.decode())] = float(sign + digits)
+    return 1, -1 if g is None else int(g), tuple(values)
+
+
+def _uncommented(raw: bytes) -> bytes | None:
+    """The line without its comments; None for a comment that does something, or one
+    nested, unclosed or closed with no opening."""
+    out = bytearray()
+    i, n = 0, len(raw)
+    while i < n:
+        ch = raw[i]
+        if ch == 0x28:  # (
+            close = raw.find(b")", i + 1)
+            if close < 0 or raw.find(b"(", i + 1, close) >= 0:
+                return None
+            if raw[i + 1 : close].lstrip(b" \t").upper().startswith(_SPECIAL):
+                return None
+            i = close + 1
+            continue
+        if ch == 0x3B:  # ; the rest is a comment
+            break
+        if ch == 0x29:  # ) with no (
+            return None
+        out.append(ch)
+        i += 1
+    return bytes(out)
+
+
+def _exact(digits: bytes) -> bool:
+    """Whether a number's digits (and dot) read to float()'s double by the compiled
+    reader's rule: some digit, at most one dot, a significand below 2^53, at most 22
+    decimals (Clinger's fast path)."""
+    whole, _, decimals = digits.partition(b".")
+    if b"." in decimals:
+        return False
+    significand = whole + decimals
+    return bool(significand) and int(significand) < 1 << 53 and len(decimals) <= 22

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 from ..canon import Event, Move
 from ..gcode import (
@@ -21,8 +22,10 @@ from ..gcode import (
 )
 from ..gcode.budget import MAX_WORK
 from ..gcode.inifile import IniSettings
-from ..machine import Machine
 from .fixture import Fixture
+
+if TYPE_CHECKING:
+    from ..machine import Machine
 
 
 @dataclass(frozen=True)

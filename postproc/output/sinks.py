@@ -14,7 +14,6 @@ sees half a file; :meth:`Sink.abort` removes the partial file.
 from __future__ import annotations
 
 import os
-import shutil
 import tempfile
 import zipfile
 from collections.abc import Sequence
@@ -25,29 +24,10 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from . import csvtable
+from .columns import LEG_COLUMNS, POSE_COLUMNS
+from .disk import DISK_RESERVE, check_disk
 
-POSE_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
-"""A pose's columns: mm and deg, R = Rz(yaw)·Ry(pitch)·Rx(roll) (docs/kinematics.md)."""
-LEG_COLUMNS = tuple(f"l{i}" for i in range(1, 7))
-"""Leg lengths joint to joint, mm, legs 1..6."""
-
-
-DISK_RESERVE = 1 << 30
-"""Bytes of disk kept free: a stream that would leave less stops (the service's default
-reserve is the same)."""
-
-
-def check_disk(sinks: Sequence[Sink], reserve: int = DISK_RESERVE) -> None:
-    """Raise an :class:`InputError` naming the file when the disk under any sink has
-    less than ``reserve`` bytes free, so a long program cannot fill it."""
-    for sink in sinks:
-        free = shutil.disk_usage(sink.part.parent).free
-        if free < reserve:
-            raise InputError(
-                f"the disk has {free:,} bytes free, less than the {reserve:,} kept free: "
-                "stopped, and the partial output removed",
-                str(sink.path),
-            )
+__all__ = ["DISK_RESERVE", "LEG_COLUMNS", "POSE_COLUMNS", "Sink", "check_disk", "open_sink"]
 
 
 class Sink:
