@@ -359,3 +359,17 @@ def test_violations_past_those_kept_are_counted_not_listed(monkeypatch, paper):
     listed_all, total = counts[1000]
     assert listed_all == total >= 8  # every dive below the stroke is one span at least
     assert counts[3] == (3, total)
+
+
+def test_an_upload_named_by_its_name_shows_no_folder_in_any_message(tmp_path):
+    """A server reads an upload from its own folder under the name it came with: the
+    redefinition message named the server's absolute path before."""
+    from postproc.gcode import parse_file
+
+    path = tmp_path / "programs" / "0123abcd.ngc"
+    path.parent.mkdir()
+    path.write_text("o<a> sub\no<a> endsub\no<a> sub\no<a> endsub\nM2\n")
+    with pytest.raises(GCodeError) as err:
+        list(parse_file(path, own_folder=False, source="part.ngc"))
+    assert err.value.source == "part.ngc" and err.value.line == 3
+    assert str(tmp_path) not in str(err.value) and "file:part.ngc" in err.value.message

@@ -74,15 +74,17 @@ def parse_text(
 
 
 def parse_file(
-    path: str | PathLike[str], own_folder: bool = True, **options: Any
+    path: str | PathLike[str], own_folder: bool = True, source: str | None = None, **options: Any
 ) -> Iterator[Move]:
     """Canonical moves of a program file, read a chunk at a time as they are consumed;
     its subroutine files are looked for in its own folder first unless ``own_folder``
-    is False (a server's folder of uploads is nobody's library)."""
+    is False (a server's folder of uploads is nobody's library). ``source`` names it in
+    messages (default: its path; a server names an upload by the name it came with)."""
     from .interpreter import Interpreter
     from .source import FileSource
 
-    src = FileSource(path)  # (opened at its first read: errors come as the moves are read)
+    name = source if source is not None else str(path)
+    src = FileSource(path, name)  # (opened at its first read: errors come as moves are read)
     if not own_folder:
         src.folder = None
-    return Interpreter(str(path), **options).run(src, owned=True)
+    return Interpreter(name, **options).run(src, owned=True)

@@ -103,7 +103,7 @@ class Program:
         )
         if self.text:
             return parse_text(self.program, source=self.source, **kw)
-        return parse_file(self.program, self.own_folder, **kw)
+        return parse_file(self.program, self.own_folder, self.source, **kw)
 
     def position_of(self, start: tuple[float, ...]) -> tuple[float, ...]:
         """Where the program sees the plate position ``start``, through the fixture."""
