@@ -373,3 +373,14 @@ def test_an_upload_named_by_its_name_shows_no_folder_in_any_message(tmp_path):
         list(parse_file(path, own_folder=False, source="part.ngc"))
     assert err.value.source == "part.ngc" and err.value.line == 3
     assert str(tmp_path) not in str(err.value) and "file:part.ngc" in err.value.message
+
+
+def test_the_duration_bound_keeps_its_sums_by_line_past_its_first_table(paper):
+    """Lines far past the first 1024 (the table grows): each line's bound is its
+    length over its feed, and the total their sum."""
+    feed = 600.0
+    program = "G1 X0 Y0 F600\n" + "".join(f"G1 X{k % 2 * 10}\n" for k in range(1, 3001))
+    bound = duration_bound(paper, parse_text(program), (0.0,) * 6)
+    assert bound.of_line(2999) == pytest.approx(10 / (feed / 60))
+    assert bound.total == pytest.approx(3000 * 10 / (feed / 60))
+    assert bound.remaining(2000) == pytest.approx(1001 * 10 / (feed / 60))

@@ -12,6 +12,7 @@ it before any sample is written and measures progress against it.
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -49,7 +50,7 @@ def duration_bound(
     rapid_rot = motion.rapid_deg_min / 60.0
     max_feed = motion.max_feed_mm_min / 60.0
     here = tuple(start)
-    per_line = [0.0] * 1024  # by line (a program's lines bound it, not its moves)
+    per_line = array("d", bytes(8 * 1024))  # by line: its lines bound it, not its moves
     for m in moves:
         cls = type(m)
         t = 0.0
@@ -70,7 +71,7 @@ def duration_bound(
         if t > 0.0:
             line = m.line
             if line >= len(per_line):
-                per_line.extend([0.0] * max(line + 1 - len(per_line), len(per_line)))
+                per_line.frombytes(bytes(8 * max(line + 1 - len(per_line), len(per_line))))
             per_line[line] += t
     used = np.flatnonzero(per_line)
     if not len(used):
