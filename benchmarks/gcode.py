@@ -131,7 +131,8 @@ PARSE = (
     "print(time.perf_counter() - t)\n"
 )
 """A fresh process that parses argv[1] with the postproc found in argv[2] and prints the
-seconds the parse took (its import excluded)."""
+seconds the parse took (the import of postproc.gcode excluded; where the compiled
+reader loads at the first chunk of lines, as it does now, that load is inside)."""
 
 
 def _median(values: list[float]) -> float:
@@ -174,6 +175,11 @@ def side_by_side(tmp: str, baseline: str | None, runs: int) -> None:
         then = [sys.executable, "-c", PARSE, str(plain), baseline]
         a, b, r = paired(ours, then, runs, inner=True)
         print(f"parse_file 300k plain lines: {a:.3f} s here, {b:.3f} s at {baseline}: {r:.3f}x")
+        a, b, r = paired(ours, then, runs)
+        print(
+            f"parse_file process, 300k plain lines: {a:.3f} s here, {b:.3f} s at {baseline} "
+            f"(wall, imports included): {r:.3f}x"
+        )
     rs274 = shutil.which("rs274")
     if rs274 is None:
         print("rs274: not installed (apt-get install linuxcnc-uspace to compare)")

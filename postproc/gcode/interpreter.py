@@ -63,7 +63,7 @@ from .curves import Curves
 from .errors import CappedWarnings, GCodeError, GCodeWarning
 from .expressions import DIGITS, INT_RANGE, ExprError, integer
 from .inifile import IniSettings
-from .lexer import lex
+from .lexer import COMPILED_BYTES, lex
 from .parameters import DEBUG_FLAG, Parameters
 from .parser import Assign, Statement, Word, parse
 from .plans import Plan, plan_of
@@ -473,6 +473,8 @@ class Interpreter:
 
     def _lines(self) -> Iterator[Move]:
         fast = self._fast_lane
+        known = self.main.size()
+        large = known is not None and known >= COMPILED_BYTES
         out = self._out = []
         size = LEX_CHUNK
         chunks = self._chunks
@@ -489,7 +491,7 @@ class Interpreter:
                 src.resume(after)
             else:
                 chunk = src.read(size)
-                lexed = lex(chunk) if chunk else None
+                lexed = lex(chunk, large) if chunk else None
                 if key is not None:
                     if len(chunks) >= CHUNKS_KEPT:
                         chunks.clear()

@@ -6,8 +6,10 @@ any order, each at most once, and comments that say nothing to the interpreter. 
 a line goes straight to the motion it names; every other line goes the full way (the
 reader and the block executor), which owns every error. This module decides which
 lines are plain and reads their numbers, a chunk of lines at a time: in Python for a
-run's first ``PYTHON_LINES`` lines (a short program then never loads the compiler),
-compiled (:mod:`.lexer_compiled`) after them. The two read every line alike.
+process's first ``PYTHON_LINES`` lines (a short program then never loads the compiler,
+which costs as much as reading that many lines), compiled (:mod:`.lexer_compiled`)
+after them, and from the first line of a program of ``COMPILED_BYTES`` or more. The
+two read every line alike.
 
 A line is plain exactly when it is at most ``MAX_LINE`` bytes long, all of them ASCII;
 its comments (``( … )``, none nested or left open, and everything after ``;``) are
@@ -35,9 +37,11 @@ WORDS = "XYZABCIJF"
 """The value words of a plain line (in any order), in the order of their values."""
 SPECIAL = ("MSG", "DEBUG", "PRINT", "LOG", "PROBE", "ABORT")
 """How the comments that do something begin: a line with one is not plain."""
-PYTHON_LINES = 4096
-"""Lines read in Python before the compiled reader takes over (loading it costs about
-what reading this many lines in Python does)."""
+PYTHON_LINES = 65536
+"""Lines read in Python before the compiled reader takes over (loading the compiler
+costs about what reading this many lines in Python does)."""
+COMPILED_BYTES = 2 << 20
+"""A program this long (bytes) is read by the compiled reader from its first line."""
 
 _NOTHING = (0, -1, (math.nan,) * len(WORDS))
 _CODE = re.compile(
@@ -46,16 +50,18 @@ _CODE = re.compile(
 _WORD = re.compile(rb"([XYZABCIJF])([-+]?)([0-9.]*)")
 _OTHER = re.compile(rb"[^0-9A-Z.+\-\r\n]")
 _SPECIAL = tuple(w.encode() for w in SPECIAL)
+_SLOT = {ord(w): k for k, w in enumerate(WORDS)}
 _read = 0  # lines this process has read in Python
 _compiled = None  # the compiled reader, once loaded
 
 
-def lex(lines: list[bytes]) -> tuple[list[int], list[int], list[list[float]]]:
+def lex(lines: list[bytes], large: bool = False) -> tuple[list[int], list[int], list[list[float]]]:
     """For each line (bytes, as the source read them): 1 if plain (else 0), its G word's
     digit (−1: none) and its values (X Y Z A B C I J F, NaN where absent), as lists for
-    the interpreter's loop. A byte outside ASCII makes a line not plain."""
+    the interpreter's loop. A byte outside ASCII makes a line not plain. ``large``: the
+    program is known to be at least ``COMPILED_BYTES`` long."""
     global _read, _compiled
-    if _compiled is None and _read + len(lines) <= PYTHON_LINES:
+    if _compiled is None and not large and _read + len(lines) <= PYTHON_LINES:
         _read += len(lines)
         return lex_python(lines)
     if _compiled is None:
@@ -92,20 +98,22 @@ def _line(raw: bytes) -> tuple[int, int, tuple[float, ...]]:
     g, rest = m.groups()
     if g is None and not rest:  # a line number alone
         return _NOTHING
-    values = [math.nan] * len(WORDS)
-    seen = set()
-    for w in _WORD.finditer(rest):
-        letter, sign, digits = w.groups()
-        if letter in seen or not _exact(digits) or (letter == b"F" and sign == b"-"):
+    values = [math.nan] * 9
+    seen = 0
+    for letter, sign, digits in _WORD.findall(rest):
+        slot = _SLOT[letter[0]]
+        if seen & (1 << slot) or not _exact(digits) or (slot == 8 and sign == b"-"):
             return _NOTHING
-        seen.add(letter)
-        values[WORDS.index(letter.decode())] = float(sign + digits)
+        seen |= 1 << slot
+        values[slot] = float(sign + digits)
     return 1, -1 if g is None else int(g), tuple(values)
 
 
 def _uncommented(raw: bytes) -> bytes | None:
     """The line without its comments; None for a comment that does something, or one
     nested, unclosed or closed with no opening."""
+    if b"(" not in raw and b")" not in raw and b";" not in raw:
+        return raw
     out = bytearray()
     i, n = 0, len(raw)
     while i < n:
@@ -131,8 +139,10 @@ def _exact(digits: bytes) -> bool:
     """Whether a number's digits (and dot) read to float()'s double by the compiled
     reader's rule: some digit, at most one dot, a significand below 2^53, at most 22
     decimals (Clinger's fast path)."""
-    whole, _, decimals = digits.partition(b".")
-    if b"." in decimals:
+    dots = digits.count(b".")
+    if dots > 1 or len(digits) == dots:
         return False
-    significand = whole + decimals
-    return bool(significand) and int(significand) < 1 << 53 and len(decimals) <= 22
+    if len(digits) - dots <= 15:  # 15 digits at most: below 2^53, and 22 decimals
+        return True
+    whole, _, decimals = digits.partition(b".")
+    return int(whole + decimals) < 1 << 53 and len(decimals) <= 22

@@ -59,6 +59,10 @@ class Source:
         """Where reading stands, to :meth:`resume` at; None where it cannot go back."""
         return None
 
+    def size(self) -> int | None:
+        """Bytes in the whole program, where known before reading it (else None)."""
+        return None
+
     def resume(self, state: tuple) -> None:
         """Stand as :meth:`state` said, as if the same chunk had been read again (a loop
         reads its body once, not on every pass)."""
@@ -83,6 +87,12 @@ class FileSource(Source):
         self._starts: list[int] | None = None  # its lines' offsets, when a mark asks
         self._first = 1
         self._moved = False  # the file must be sought to _where before reading on
+
+    def size(self) -> int | None:
+        try:
+            return os.stat(self._path).st_size
+        except OSError:  # (reading it says why)
+            return None
 
     def read(self, n: int) -> list[bytes]:
         if self._f is None:
@@ -159,6 +169,9 @@ class TextSource(Source):
 
     def state(self) -> tuple | None:
         return (self._next, self._first)
+
+    def size(self) -> int | None:
+        return sum(map(len, self._lines))
 
     def resume(self, state: tuple) -> None:
         self._next, self._first = state
