@@ -28,6 +28,8 @@ from postproc.gcode.inifile import read_ini
 from postproc.motion.estimate import duration_bound
 from postproc.motion.trajectory import MAX_RUN_INTERVALS, Planner
 
+from .test_gcode_limits import hexapod as run_hexapod
+
 LIMIT = 1 << 30
 """Bytes of address space each command may take."""
 
@@ -38,15 +40,7 @@ def _limited() -> None:
 
 def hexapod(*args: str, timeout: float = 120.0) -> tuple[subprocess.CompletedProcess, float]:
     """Run ``hexapod ARGS`` under the address-space limit: its result and wall time."""
-    t = time.monotonic()
-    out = subprocess.run(
-        [sys.executable, "-m", "postproc.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        preexec_fn=_limited,
-    )
-    return out, time.monotonic() - t
+    return run_hexapod(*args, timeout=timeout, preexec_fn=_limited)
 
 
 def _program(tmp_path: Path, text: str, name: str = "p.ngc") -> Path:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from typing import Any
 
 import pytest
 
@@ -17,13 +18,18 @@ from postproc.gcode.budget import FULL_COST, JUMP_COST, MAX_WORK
 from postproc.gcode.control import MAX_CALL_LEVEL
 
 
-def hexapod(*args: str, timeout: float = 120.0) -> tuple[subprocess.CompletedProcess, float]:
+def hexapod(
+    *args: str, timeout: float = 120.0, **popen: Any
+) -> tuple[subprocess.CompletedProcess, float]:
+    """Run ``hexapod ARGS`` as its own process (``popen``: more of subprocess.run's
+    arguments): its result and wall time."""
     t = time.monotonic()
     out = subprocess.run(
         [sys.executable, "-m", "postproc.cli", *args],
         capture_output=True,
         text=True,
         timeout=timeout,
+        **popen,
     )
     return out, time.monotonic() - t
 

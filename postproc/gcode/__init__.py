@@ -10,12 +10,12 @@ stays flat however long it is). Options are those of :class:`Interpreter`:
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Iterator
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..runtime.lazy import lazy_names
 from .errors import GCodeError, GCodeWarning
 
 if TYPE_CHECKING:
@@ -51,14 +51,7 @@ _LAZY = {
 options (``hexapod --help``) does not load the interpreter."""
 
 
-def __getattr__(name: str) -> Any:
-    """The public names of :data:`_LAZY`, from their modules."""
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_names(__name__, _LAZY)
 
 
 def parse_text(

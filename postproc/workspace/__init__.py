@@ -11,8 +11,7 @@ both joint cones, the clearance between legs and the condition number
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ..runtime.lazy import lazy_names
 
 TOLERANCE = 0.05
 """mm: every boundary point reported is within this of the boundary."""
@@ -43,11 +42,4 @@ _LAZY = {
 without loading the compiled kernels."""
 
 
-def __getattr__(name: str) -> Any:
-    """The public names of :data:`_LAZY`, from their modules."""
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{module}", __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_names(__name__, _LAZY)
