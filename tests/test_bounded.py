@@ -164,6 +164,10 @@ def test_print_and_log_warnings_are_capped_and_counted():
     assert len(warned) == WARNINGS_KEPT + 1
     assert all(w.message == "PRINT: hello" for w in warned[:-1])
     assert f"and {5000 - WARNINGS_KEPT:,} more warnings" in warned[-1].message
+    warned.clear()  # a run that ends in an error says how many it did not list too
+    with pytest.raises(GCodeError):
+        list(parse_text(program.replace("M2", "QQ"), warn=warned.append))
+    assert f"and {5000 - WARNINGS_KEPT:,} more warnings" in warned[-1].message
 
 
 def test_a_million_prints_leave_a_small_report(tmp_path):

@@ -463,8 +463,8 @@ class Interpreter:
     def _run(self) -> Iterator[Move]:
         try:
             yield from self._lines()
-            self.warn.close(self.source, self.line_no)
         finally:
+            self.warn.close(self.source, self.line_no)  # (an error ends a run too)
             for s in self.sources.values():
                 if s is not self.main or self._owned:
                     s.close()
