@@ -38,11 +38,12 @@ MAX_BLOCK_MOVES = 100_000
 """The most moves (or arc turns) one block may make, checked before any is made."""
 
 
-def block_moves_error(count: float, what: str, unit: str = "moves") -> str:
-    """The message for a block that would make ``count`` moves (or turns), over the cap."""
+def block_moves_error(count: float, what: str, unit: str = "moves", bound: bool = False) -> str:
+    """The message for a block that would make ``count`` moves (or turns), over the cap
+    (``bound``: ``count`` is an upper bound, as a cycle's is before it runs)."""
     return (
-        f"{what} makes {count:,.0f} {unit} in one block, over the {MAX_BLOCK_MOVES:,} one "
-        "block may make (split it over several blocks)"
+        f"{what} makes {'up to ' if bound else ''}{count:,.0f} {unit} in one block, over "
+        f"the {MAX_BLOCK_MOVES:,} one block may make (split it over several blocks)"
     )
 
 

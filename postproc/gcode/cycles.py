@@ -117,10 +117,10 @@ def run(it: Interpreter, block: Block, motion: int) -> None:
             "R" if "r" in w else "G",
         )
     pecks = math.ceil((r - cc) / q) if q > 0 else 0  # (at most; each 2 or 3 moves)
-    count = repeats * (8 + 3 * pecks)
+    count = repeats * (8 + 3 * pecks)  # at most: 3 to get there, 5 at the hole and out
     if count > MAX_BLOCK_MOVES:
         letter = "Q" if pecks * 3 > 8 and "q" in w else "L" if "l" in w else "G"
-        raise it.error(block, block_moves_error(count, f"G{motion / 10:g}"), letter)
+        raise it.error(block, block_moves_error(count, f"G{motion / 10:g}", bound=True), letter)
     line = it.move_line
     feed = it.feed * it.scale
     here = it.machine
