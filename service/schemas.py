@@ -91,8 +91,9 @@ class JobOptions(BaseModel):
     max_blocks: int | None = Field(
         None,
         ge=1,
-        description="blocks the program's loops and subroutine calls may run (default and "
-        "most: the server's cap)",
+        description="the program's work budget beyond one pass, in units: a line run "
+        "again 1 (5 the full way), a jump back 10, a move past a block's first 8 four "
+        "(default and most: the server's cap)",
     )
 
     @field_validator("tool_table")
