@@ -61,8 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one subcommand; bad input exits 2 with ``FILE:LINE:COL: error: MESSAGE``."""
     args = build_parser().parse_args(argv)
     group = getattr(args, "kernels", None)
-    compiles = group is not None or getattr(args, "compiles", False)
-    if compiles:  # a command that runs kernels says so when they compile (first runs)
+    if group is not None:  # a command that plans says so when its kernels compile
         from ..runtime.compiling import report_compiling
 
         report_compiling()
@@ -97,11 +96,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.unraisablehook = hook
         if group is not None:
             from ..runtime import precompile
-
-            precompile.stop()
-        if compiles:
             from ..runtime.compiling import done_compiling
 
+            precompile.stop()
             done_compiling()
 
 

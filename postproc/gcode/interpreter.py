@@ -130,8 +130,9 @@ class Interpreter:
     numbered parameters (indexed by number) when the program has run to its end, to
     persist them as LinuxCNC does on exit. ``ini``: what a LinuxCNC INI file sets (its
     ``#<_ini[...]>`` values and its SUBROUTINE_PATH, after ``subroutine_path``).
-    ``check``: called before each chunk of lines is read and every ``CHECK_UNITS`` of
-    work; it raises to stop the run (a job cancelled while its program is read).
+    ``check``: called before each chunk of lines is read from the program and every
+    ``CHECK_UNITS`` of work; it raises to stop the run (a job cancelled while its
+    program is read).
     """
 
     NOTHING = _NOTHING
@@ -484,12 +485,12 @@ class Interpreter:
             state = src.state() if size < LEX_CHUNK else None  # reading on after a jump
             key = None if state is None else (src.name, state[0], size)
             seen = None if key is None else chunks.get(key)
-            if self.check is not None:
-                self.check()
             if seen is not None:  # a loop's body again: as read and lexed the first time
                 chunk, lexed, after = seen
                 src.resume(after)
             else:
+                if self.check is not None:  # (a loop's passes are checked by charge)
+                    self.check()
                 chunk = src.read(size)
                 lexed = lex(chunk, large) if chunk else None
                 if key is not None:
@@ -770,14 +771,10 @@ class Interpreter:
             block, _ = self._evaluate(stmt, read)
             if "p" not in block.words:
                 raise self._error(read, "Found 'm98' code with no P-word", ow.pos)
-            try:
+            try:  # (L, an integer word, was read as one with the block)
                 label = str(integer(block.words["p"], None))
-                if "l" in block.words:
-                    integer(block.words["l"], None)
             except ExprError as exc:
-                raise self.error(
-                    block, exc.message, "l" if "range" in exc.message else "p"
-                ) from None
+                raise self.error(block, exc.message, "p") from None
             if "e" in block.words:
                 raise self.error(block, "E word with no G70, G76, M66, M67 or M68 to use it", "E")
         elif kind == "m99":

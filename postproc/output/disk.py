@@ -16,16 +16,14 @@ DISK_RESERVE = 1 << 30
 reserve is the same)."""
 
 
-def check_disk(sinks: Sequence[Sink], reserve: int | None = None) -> None:
+def check_disk(sinks: Sequence[Sink]) -> None:
     """Raise an :class:`InputError` naming the file when the disk under any sink has
-    less than ``reserve`` (default ``DISK_RESERVE``) bytes free, so a long program
-    cannot fill it."""
-    need = DISK_RESERVE if reserve is None else reserve
+    less than ``DISK_RESERVE`` bytes free, so a long program cannot fill it."""
     for sink in sinks:
         free = shutil.disk_usage(sink.part.parent).free
-        if free < need:
+        if free < DISK_RESERVE:
             raise InputError(
-                f"the disk has {free:,} bytes free, less than the {need:,} kept free: "
+                f"the disk has {free:,} bytes free, less than the {DISK_RESERVE:,} kept free: "
                 "stopped, and the partial output removed",
                 str(sink.path),
             )

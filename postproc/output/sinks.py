@@ -25,9 +25,8 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from . import csvtable
 from .columns import LEG_COLUMNS, POSE_COLUMNS
-from .disk import DISK_RESERVE, check_disk
 
-__all__ = ["DISK_RESERVE", "LEG_COLUMNS", "POSE_COLUMNS", "Sink", "check_disk", "open_sink"]
+__all__ = ["LEG_COLUMNS", "POSE_COLUMNS", "Sink", "open_sink"]
 
 
 class Sink:
