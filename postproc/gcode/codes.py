@@ -80,3 +80,7 @@ RADIUS_TOLERANCE = {False: 0.00127, True: 0.00005}
 ARC_RELATIVE_TOLERANCE = 0.001
 PECK_CLEARANCE = {False: 0.254, True: 0.010}
 """G73/G83 rapid back-off above the last peck (LinuxCNC's G83_RAPID_DELTA)."""
+FAST_WORDS = "XYZABCIJF"
+"""The value words of a fast-lane line (in any order), in the order of its values."""
+FAST_COMMENTS = ("MSG", "DEBUG", "PRINT", "LOG", "PROBE", "ABORT")
+"""How the comments that do something begin: a line with one is no fast-lane line."""

@@ -31,12 +31,10 @@ from __future__ import annotations
 import math
 import re
 
+from .codes import FAST_COMMENTS as SPECIAL
+from .codes import FAST_WORDS as WORDS
 from .reader import MAX_LINE
 
-WORDS = "XYZABCIJF"
-"""The value words of a plain line (in any order), in the order of their values."""
-SPECIAL = ("MSG", "DEBUG", "PRINT", "LOG", "PROBE", "ABORT")
-"""How the comments that do something begin: a line with one is not plain."""
 PYTHON_LINES = 65536
 """Lines read in Python before the compiled reader takes over (loading the compiler
 costs about what reading this many lines in Python does)."""
@@ -44,10 +42,11 @@ COMPILED_BYTES = 2 << 20
 """A program this long (bytes) is read by the compiled reader from its first line."""
 
 _NOTHING = (0, -1, (math.nan,) * len(WORDS))
+_LETTERS = b"[" + WORDS.encode() + b"]"
 _CODE = re.compile(
-    rb"(?:N[0-9]+(?:\.[0-9]+)?)?(?:G0*([0-3])(?![0-9.]))?((?:[XYZABCIJF][-+]?[0-9.]*)*)"
+    rb"(?:N[0-9]+(?:\.[0-9]+)?)?(?:G0*([0-3])(?![0-9.]))?((?:" + _LETTERS + rb"[-+]?[0-9.]*)*)"
 )
-_WORD = re.compile(rb"([XYZABCIJF])([-+]?)([0-9.]*)")
+_WORD = re.compile(b"(" + _LETTERS + rb")([-+]?)([0-9.]*)")
 _OTHER = re.compile(rb"[^0-9A-Z.+\-\r\n]")
 _SPECIAL = tuple(w.encode() for w in SPECIAL)
 _SLOT = {ord(w): k for k, w in enumerate(WORDS)}

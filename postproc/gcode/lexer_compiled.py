@@ -7,7 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..runtime.compiled import compiled
-from .lexer import MAX_LINE, SPECIAL, WORDS
+from .codes import FAST_COMMENTS as SPECIAL
+from .codes import FAST_WORDS as WORDS
+from .reader import MAX_LINE
 
 _WORD_SLOT = np.full(128, -1, np.int64)
 for _k, _w in enumerate(WORDS):

@@ -17,6 +17,7 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from .codes import FAST_WORDS
 from .control import Jump
 from .expressions import ExprError
 from .parameters import READ_ONLY
@@ -26,7 +27,7 @@ if TYPE_CHECKING:
     from .interpreter import Interpreter
 
 Plan = Callable[[], "bool | Jump | None"]
-SLOTS = {letter: k for k, letter in enumerate("xyzabcijf")}
+SLOTS = {letter.lower(): k for k, letter in enumerate(FAST_WORDS)}
 """The fast lane's value slots (its ``v``), by word letter."""
 
 
