@@ -83,97 +83,44 @@ def test_a_job_leaves_each_cached_kernel_one_signature(tmp_path):
     assert not several, several
 
 
-def test_kernels_load_without_importing_scipy_linalg_and_linear_algebra_still_compiles():
-    """A command's first kernel no longer imports scipy.linalg (numba's BLAS probe), yet
-    scipy.linalg imports afterwards as usual and a kernel calling np.dot and
-    np.linalg compiles and agrees with numpy."""
+def test_numba_is_used_as_released():
+    """Importing the package and running kernels changes no function of numba's: every
+    function and method numba's own modules and classes hold before is the same object
+    after, and numba's BLAS probe is left to numba (a kernel calling np.dot compiles and
+    agrees with numpy)."""
     code = (
-        "import sys\n"
-        "from postproc.machine import kernels\n"
+        "import inspect, sys, types\n"
+        "import numba, numba.core.targetconfig, numba.core.typing.npydecl\n"
+        "def functions():\n"
+        "    seen = {}\n"
+        "    for name, mod in list(sys.modules.items()):\n"
+        "        if not name.startswith('numba') or mod is None:\n"
+        "            continue\n"
+        "        for k, v in list(vars(mod).items()):\n"
+        "            if isinstance(v, types.FunctionType):\n"
+        "                seen[(name, k)] = v\n"
+        "            elif isinstance(v, type) and v.__module__ == name:\n"
+        "                for a, f in list(vars(v).items()):\n"
+        "                    if isinstance(f, (types.FunctionType, property)):\n"
+        "                        seen[(name, k, a)] = f\n"
+        "    return seen\n"
+        "before = functions()\n"
         "import numpy as np\n"
+        "from postproc.machine import kernels\n"
         "kernels.rotation_entries(np.zeros((3, 2)), np.empty((9, 2)))\n"
-        "assert 'scipy.linalg' not in sys.modules, 'scipy.linalg loaded'\n"
-        "from scipy.linalg import expm\n"
-        "assert abs(expm(np.eye(2))[0, 0] - np.e) < 1e-12\n"
+        "import postproc.motion.trajectory, postproc.gcode.lexer_compiled\n"
+        "after = functions()\n"
+        "changed = [k for k, f in before.items() if after.get(k, f) is not f]\n"
+        "assert not changed, changed[:5]\n"
         "from numba import njit\n"
         "f = njit(lambda a: np.dot(a, a.T) + np.linalg.inv(a))\n"
         "a = np.array([[2.0, 1.0], [0.5, 3.0]])\n"
         "assert np.allclose(f(a), a @ a.T + np.linalg.inv(a))\n"
-        "print('ok')\n"
+        "print('ok', len(before))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
-
-
-def test_compile_flags_hash_and_compare_as_numba_reads_them():
-    """The flags' quicker values, hash and equality (``_flags_compared_directly``) are in
-    use and agree with a plain reading through numba's own per-option properties: for
-    flags at their defaults, set, set to a default, copied, and of another class."""
-    from numba.core.compiler import Flags
-    from numba.core.targetconfig import Option, TargetConfig
-
-    assert "_flags_compared_directly" in TargetConfig.values.__qualname__
-
-    class Other(TargetConfig):
-        nrt = Option(type=bool, default=True, doc="same name, other default")
-
-    def plain(f):
-        return {k: getattr(f, k) for k in f.options}
-
-    at_default, set_, to_default, other = Flags(), Flags(), Flags(), Other()
-    set_.nrt, set_.error_model, set_.boundscheck = True, "numpy", True
-    to_default.nrt = Flags.options["nrt"].default
-    copied = set_.copy()
-    every = [at_default, set_, to_default, copied, other, Other(copy_from=other)]
-    for f in every:
-        assert f.values() == plain(f)
-        assert hash(f) == hash(tuple(sorted(plain(f))))
-        for g in every:
-            assert (f == g) == (plain(f) == plain(g)), (f, g)
-    assert to_default == at_default and copied == set_ and set_ != at_default
-    assert at_default != 1 and set_.values()["error_model"] == "numpy"
-
-
-def test_operators_are_typed_as_numba_types_them_scalar_or_array():
-    """The binary operators' array rule answers early for scalar operands
-    (``_scalar_operators_skip_array_rules``), and as numba's rule does for every kind
-    of operand: the rule as numba writes it is rebuilt here from its base class. A
-    kernel mixing scalar and array arithmetic agrees with numpy."""
-    import operator
-
-    from numba import njit
-    from numba.core import types
-    from numba.core.errors import TypingError
-    from numba.core.registry import cpu_target
-    from numba.core.typing.npydecl import Numpy_rules_ufunc, NumpyRulesArrayOperator
-
-    assert "_scalar_operators_skip_array_rules" in NumpyRulesArrayOperator.generic.__qualname__
-
-    def numbas_rule(rule, args):
-        try:
-            sig = Numpy_rules_ufunc.generic(rule, args, {})
-        except TypingError:
-            return None
-        if sig is None or not any(isinstance(a, types.ArrayCompatible) for a in sig.args):
-            return None
-        return sig
-
-    vec = types.Array(types.float64, 1, "C")
-    kinds = [types.float64, types.int64, types.boolean, vec, types.Optional(vec)]
-    kinds += [types.Array(types.int64, 2, "A"), types.Bytes(types.uint8, 1, "C")]
-    kinds += [types.UniTuple(types.float64, 2)]
-    rules = {vars(c).get("key"): c for c in NumpyRulesArrayOperator.__subclasses__()}
-    typing = cpu_target.typing_context
-    for op in (operator.add, operator.mul, operator.truediv, operator.lt, operator.pow):
-        rule = rules[op](typing)
-        for a in kinds:
-            for b in kinds:
-                assert rule.generic((a, b), {}) == numbas_rule(rule, (a, b)), (op, a, b)
-    assert rules[operator.add](typing).generic((vec, types.float64), {}) is not None
-
-    f = njit(lambda a, x: (a + x) * 2.0 - (x < 3.0) + a * a / (x + 1.0))
-    a = np.linspace(-2.0, 2.0, 7)
-    assert np.array_equal(f(a, 1.5), (a + 1.5) * 2.0 - (1.5 < 3.0) + a * a / (1.5 + 1.0))
+    assert out.returncode == 0 and out.stdout.startswith("ok"), out.stderr
+    assert int(out.stdout.split()[1]) > 1000  # numba's functions were looked at
 
 
 def test_the_compile_report_follows_stderr_and_a_closed_one_breaks_nothing(tmp_path, capsys):

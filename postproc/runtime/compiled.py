@@ -31,15 +31,10 @@ from numba import njit
 from numba.core import sigutils
 from numba.core.compiler_lock import global_compiler_lock
 
-from .numba_setup import adjust_numba
-
 try:
     import fcntl
 except ImportError:  # not POSIX: compiles are not serialised across processes
     fcntl = None  # type: ignore[assignment]
-
-
-adjust_numba()
 
 
 def compiled(*, cached: bool = True, **options: Any) -> Callable[[Callable], Callable]:
