@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from postproc.canon import Feed, Rapid
 from postproc.gcode import GCodeError, parse_text
-from postproc.gcode.interpreter import MAX_POSITION
+from postproc.gcode.moves import MAX_POSITION
 
 from . import gcode_compare as compare
 from . import rs274_oracle as oracle

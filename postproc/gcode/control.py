@@ -16,6 +16,7 @@ name). Calls nest at most nine deep, LinuxCNC's limit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -58,14 +59,20 @@ class Jump(NamedTuple):
 
 @dataclass
 class Frame:
-    """One call: the subroutine, how it was called, where to return, and the line of
-    the main program its moves are credited to."""
+    """One call level, as LinuxCNC's context holds it: the subroutine and how it was
+    called, where to return, the line of the main program its moves are credited to,
+    an M98 L count still to run (kept by the caller), its local named parameters, the
+    caller's #1-#30 (an O-word call's arguments replace them), and the modes an M70 or
+    M73 saved (with whether they come back on return)."""
 
     name: str
-    kind: str  # "o" (O-word call) or "m98"
+    kind: str  # "o" (O-word call), "m98", or "none" (the main program)
     back: Jump | None = None
     origin_line: int = 0
-    loops: int = -1  # an M98 L count still to run
+    loops: int = -1
+    locals: dict[str, float] = field(default_factory=dict)
+    saved: list[float] = field(default_factory=list)
+    context: tuple[dict, bool] | None = None
 
 
 @dataclass
@@ -198,19 +205,67 @@ class Flow:
             self.sub_name = None
         return None
 
-    def call(self, name: str, kind: str, here: tuple[str, Mark], after: Jump, line: int) -> Jump:
-        """Enter a call of ``name`` (``kind``: "o" or "m98") made at ``here``; returns
-        where its body starts (``open`` set when a file must be looked for)."""
+    def call(
+        self, name: str, kind: str, here: tuple[str, Mark], after: Jump, line: int
+    ) -> tuple[Frame, Jump]:
+        """Enter a call of ``name`` (``kind``: "o" or "m98") made at ``here``: its new
+        frame, and where its body starts (``open`` set when a file must be looked
+        for). Nothing changes when the call is refused."""
         if self.call_level + 1 >= MAX_CALL_LEVEL:
             raise FlowError("Too many subroutine levels")
         self.skipping = None
-        self.frames.append(Frame(name, kind, after, line))
+        frame = Frame(name, kind, after, line)
+        self.frames.append(frame)
         label = self.labels.get(name)
         if label is not None:
-            return Jump(label.source, label.mark)
+            return frame, Jump(label.source, label.mark)
         self.skip_to(name, here[1].line)
         self.skipping_to_sub = name
-        return Jump(here[0], None, open=name)
+        return frame, Jump(here[0], None, open=name)
+
+    def rerun(
+        self,
+        kind: str,
+        label: str,
+        here: tuple[str, int],
+        condition: Callable[[], float | None] | None,
+    ) -> bool | Jump | None:
+        """A ``while``, ``endwhile``, ``if``, ``else`` or ``endif`` read again at ``here``
+        (source, line) in the steady state: its label known and recorded there, nothing
+        being defined, nothing skipped. True when done, the Jump to read next, or None
+        where :meth:`step` must decide (and nothing changed). ``condition`` gives a
+        while's or if's value (None: it cannot be computed here)."""
+        if self.defining:
+            return None
+        if kind in ("while", "if"):
+            name = self.scoped(kind, label)
+            found = self._known(name, kind)
+            if found is None or found.mark.line != here[1] or found.source != here[0]:
+                return None
+            value = condition() if condition is not None else None
+            if value is None:
+                return None
+            if kind == "if":
+                self.executed_if = bool(value)
+            if not value:
+                self.skip_to(name, here[1])
+            return True
+        if kind == "endwhile":
+            found = self._known(self.scoped(kind, label), "while")
+            return None if found is None else Jump(found.source, found.mark)
+        name = self.scoped(kind, label)
+        if self._known(name, "if") is None:
+            return None
+        if kind == "endif":
+            self.executed_if = True
+        elif self.executed_if:  # else
+            self.skip_to(name, here[1])
+        return True
+
+    def _known(self, name: str, kind: str) -> Label | None:
+        """Label ``name`` if it is recorded as a ``kind``."""
+        found = self.labels.get(name)
+        return found if found is not None and found.kind == kind else None
 
     def m98_repeats(self, count: int) -> bool:
         """Count one run of an ``M98 P.. L count`` (the count kept by the caller, as

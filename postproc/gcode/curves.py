@@ -22,16 +22,13 @@ from __future__ import annotations
 
 import math
 from itertools import pairwise
-from typing import TYPE_CHECKING
 
 from ..canon import Feed
+from . import moves
+from .block import Block
 from .budget import MAX_BLOCK_MOVES
+from .setup import Setup
 
-if TYPE_CHECKING:
-    from .interpreter import Block, Interpreter
-
-CURVE_TOLERANCE = 0.01
-"""mm: how close the arcs stay to the curve when neither G64 P nor the caller says."""
 SAMPLES = 16
 """Curve points checked per interval, and arc points per arc."""
 MAX_DEPTH = 24
@@ -262,140 +259,127 @@ def _within(
     return True
 
 
-class Curves:
-    """The curve state of a run: the NURBS being collected, G5's last control point."""
+def motion(st: Setup, block: Block, motion: int) -> None:
+    """G5, G5.1 (one curve each) or a G5.2 control point."""
+    cv = st.curve
+    w = block.words
+    if motion == 52:
+        _nurbs_point(st, block)
+        return
+    if st.cutter.side is not None:
+        raise st.error(block, "Cannot convert spline with cutter radius compensation", "G")
+    _feed_check(st, block)
+    if st.plane != 170:
+        raise st.error(block, "Splines must be in the XY plane", "G")
+    for letter in "zabc":
+        if letter in w:
+            raise st.error(block, "Splines may not have motion in Z, A, B, or C", letter)
+    x0, y0 = st.p[0], st.p[1]
+    target = moves.target_of(st, block)
+    if motion == 51:
+        if "i" not in w or "j" not in w:
+            raise st.error(block, "Must specify both I and J with G5.1", "G")
+        points = [(x0, y0, 1.0), (x0 + w["i"], y0 + w["j"], 1.0), (target[0], target[1], 1.0)]
+        _emit(st, block, Spline(points, 3), target)
+        return
+    if ("i" in w) != ("j" in w):
+        raise st.error(block, "Must specify both I and J, or neither", "I" if "i" in w else "J")
+    i, j = (w["i"], w["j"]) if "i" in w else cv.last
+    if "p" not in w or "q" not in w:
+        raise st.error(block, "Must specify both P and Q with G5", "G")
+    points = [
+        (x0, y0, 1.0),
+        (x0 + i, y0 + j, 1.0),
+        (target[0] + w["p"], target[1] + w["q"], 1.0),
+        (target[0], target[1], 1.0),
+    ]
+    cv.last = (-w["p"], -w["q"])
+    _emit(st, block, Spline(points, 4), target)
 
-    def __init__(self, it: Interpreter) -> None:
-        self.it = it
-        self.points: list[tuple[float, float, float]] = []
-        self.order = 3
-        self.last = (0.0, 0.0)  # G5: the previous curve's end control point, mirrored
-        self.tolerance = CURVE_TOLERANCE
 
-    def motion(self, block: Block, motion: int) -> None:
-        """G5, G5.1 (one curve each) or a G5.2 control point."""
-        it = self.it
-        w = block.words
-        if motion == 52:
-            self._nurbs_point(block)
-            return
-        if it.comp.side is not None:
-            raise it.error(block, "Cannot convert spline with cutter radius compensation", "G")
-        self._feed_check(block)
-        if it.plane != 170:
-            raise it.error(block, "Splines must be in the XY plane", "G")
-        for letter in "zabc":
-            if letter in w:
-                raise it.error(block, "Splines may not have motion in Z, A, B, or C", letter)
-        x0, y0 = it.p[0], it.p[1]
-        target = it.target(block)
-        if motion == 51:
-            if "i" not in w or "j" not in w:
-                raise it.error(block, "Must specify both I and J with G5.1", "G")
-            points = [(x0, y0, 1.0), (x0 + w["i"], y0 + w["j"], 1.0), (target[0], target[1], 1.0)]
-            self._emit(block, Spline(points, 3), target)
-            return
-        if ("i" in w) != ("j" in w):
-            raise it.error(block, "Must specify both I and J, or neither", "I" if "i" in w else "J")
-        i, j = (w["i"], w["j"]) if "i" in w else self.last
-        if "p" not in w or "q" not in w:
-            raise it.error(block, "Must specify both P and Q with G5", "G")
-        points = [
-            (x0, y0, 1.0),
-            (x0 + i, y0 + j, 1.0),
-            (target[0] + w["p"], target[1] + w["q"], 1.0),
-            (target[0], target[1], 1.0),
-        ]
-        self.last = (-w["p"], -w["q"])
-        self._emit(block, Spline(points, 4), target)
+def _feed_check(st: Setup, block: Block) -> None:
+    if st.inverse_time:
+        if "f" not in block.words:
+            raise st.error(block, "F word missing with inverse time arc move", "G")
+    elif st.feed <= 0:
+        raise st.error(block, "Cannot make arc with zero feed rate", "G")
 
-    def _feed_check(self, block: Block) -> None:
-        it = self.it
-        if it.inverse_time:
-            if "f" not in block.words:
-                raise it.error(block, "F word missing with inverse time arc move", "G")
-        elif it.feed <= 0:
-            raise it.error(block, "Cannot make arc with zero feed rate", "G")
 
-    def _nurbs_point(self, block: Block) -> None:
-        it = self.it
-        w = block.words
-        has_x, has_y = "x" in w, "y" in w
-        if has_x != has_y:
-            raise it.error(
-                block, "You must specify both X and Y coordinates for Control Points", "G"
-            )
-        p = w.get("p", -1.0)
-        if not has_x and p > 0 and self.points and it.motion == 52:
-            raise it.error(
-                block, "Can specify P without X and Y only for the first control point", "P"
-            )
-        if p <= 0 and self.points and it.motion == 52:
-            raise it.error(block, "Must specify positive weight P for every Control Point", "P")
-        if not it.inverse_time and it.feed <= 0:
-            raise it.error(block, "Cannot make a NURBS with 0 feedrate", "G")
-        if it.motion != 52:
-            self.points = []
-        if not self.points:
-            weight = p if not has_x and p > 0 else 1.0
-            self.points.append((it.p[0], it.p[1], weight))
-            self.order = 3
-        if "l" in w and w["l"] > 3:
-            self.order = int(w["l"])
-        if has_x:
-            target = it.target(block)
-            self.points.append((target[0], target[1], p))
+def _nurbs_point(st: Setup, block: Block) -> None:
+    cv = st.curve
+    w = block.words
+    has_x, has_y = "x" in w, "y" in w
+    if has_x != has_y:
+        raise st.error(block, "You must specify both X and Y coordinates for Control Points", "G")
+    p = w.get("p", -1.0)
+    if not has_x and p > 0 and cv.points and st.motion == 52:
+        raise st.error(block, "Can specify P without X and Y only for the first control point", "P")
+    if p <= 0 and cv.points and st.motion == 52:
+        raise st.error(block, "Must specify positive weight P for every Control Point", "P")
+    if not st.inverse_time and st.feed <= 0:
+        raise st.error(block, "Cannot make a NURBS with 0 feedrate", "G")
+    if st.motion != 52:
+        cv.points = []
+    if not cv.points:
+        weight = p if not has_x and p > 0 else 1.0
+        cv.points.append((st.p[0], st.p[1], weight))
+        cv.order = 3
+    if "l" in w and w["l"] > 3:
+        cv.order = int(w["l"])
+    if has_x:
+        target = moves.target_of(st, block)
+        cv.points.append((target[0], target[1], p))
 
-    def end(self, block: Block) -> None:
-        """G5.3: the NURBS collected since G5.2, out."""
-        it = self.it
-        if it.motion != 52:
-            raise it.error(block, "Cannot use G5.3 without G5.2 first", "G")
-        if len(self.points) < self.order:
-            raise it.error(
-                block,
-                "You must specify a number of control points at least equal to the order "
-                f"L = {self.order}",
-                "G",
-            )
-        points, self.points = self.points, []
-        target = list(it.p)
-        target[0], target[1] = points[-1][0], points[-1][1]
-        self._emit(block, Spline(points, self.order), target)
-        it.motion = None
 
-    def _emit(self, block: Block, spline: Spline, target: list[float]) -> None:
-        it = self.it
-        tol_mm = (
-            it.path.tolerance if it.path.mode == "G64" and it.path.tolerance else self.tolerance
+def end(st: Setup, block: Block) -> None:
+    """G5.3: the NURBS collected since G5.2, out."""
+    cv = st.curve
+    if st.motion != 52:
+        raise st.error(block, "Cannot use G5.3 without G5.2 first", "G")
+    if len(cv.points) < cv.order:
+        raise st.error(
+            block,
+            "You must specify a number of control points at least equal to the order "
+            f"L = {cv.order}",
+            "G",
         )
-        try:
-            pieces = approximate(spline, tol_mm / it.scale)
-        except CurveError as exc:
-            raise it.error(block, str(exc), "G") from None
-        feed, time = it.rate(block, "arc")
-        total = 0.0
-        if time is not None:
-            start = (it.p[0], it.p[1])
-            lengths = []
-            for piece in pieces:
-                lengths.append(_length(start, piece))
-                start = piece[0]
-            total = sum(lengths) or 1.0
-        start = (it.p[0], it.p[1])
-        for k, piece in enumerate(pieces):
-            end, center, ccw = piece
-            p = list(it.p)
-            p[0], p[1] = end
-            if k == len(pieces) - 1:
-                p[0], p[1] = target[0], target[1]
-            share = None if time is None else time * _length(start, piece) / total
-            if center is None:
-                it.emit(Feed(it.move_line, it.machine(p), feed, share, it.path))
-                it.p = p
-            else:
-                it.emit_arc(p, center, not ccw, 1, feed, share)
-            start = end
+    points, cv.points = cv.points, []
+    target = list(st.p)
+    target[0], target[1] = points[-1][0], points[-1][1]
+    _emit(st, block, Spline(points, cv.order), target)
+    st.motion = None
+
+
+def _emit(st: Setup, block: Block, spline: Spline, target: list[float]) -> None:
+    cv = st.curve
+    tol_mm = st.path.tolerance if st.path.mode == "G64" and st.path.tolerance else cv.tolerance
+    try:
+        pieces = approximate(spline, tol_mm / st.scale)
+    except CurveError as exc:
+        raise st.error(block, str(exc), "G") from None
+    feed, time = moves.rate(st, block, "arc")
+    total = 0.0
+    if time is not None:
+        start = (st.p[0], st.p[1])
+        lengths = []
+        for piece in pieces:
+            lengths.append(_length(start, piece))
+            start = piece[0]
+        total = sum(lengths) or 1.0
+    start = (st.p[0], st.p[1])
+    for k, piece in enumerate(pieces):
+        end, center, ccw = piece
+        p = list(st.p)
+        p[0], p[1] = end
+        if k == len(pieces) - 1:
+            p[0], p[1] = target[0], target[1]
+        share = None if time is None else time * _length(start, piece) / total
+        if center is None:
+            st.emit(Feed(st.move_line, st.machine(p), feed, share, st.path))
+            st.p = p
+        else:
+            moves.emit_arc(st, p, center, not ccw, 1, feed, share)
+        start = end
 
 
 def _length(start, piece) -> float:

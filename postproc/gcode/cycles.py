@@ -19,51 +19,49 @@ reversals through as events.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 from ..canon import EXACT_PATH, Dwell, Event, Feed, Move, Rapid
+from .block import Block
 from .budget import MAX_BLOCK_MOVES, block_moves_error
 from .codes import PECK_CLEARANCE, PLANE_AXES, g_name
 from .errors import GCodeWarning
-
-if TYPE_CHECKING:
-    from .interpreter import Block, Interpreter
+from .setup import Setup
 
 _PLANE = {170: "xy", 180: "xz", 190: "yz"}
 
 
-def run(it: Interpreter, block: Block, motion: int) -> None:
+def run(st: Setup, block: Block, motion: int) -> None:
     """Expand one block of canned-cycle motion ``motion`` (G73 ... G89)."""
     w = block.words
-    if it.inverse_time:
-        raise it.error(block, "Cannot use inverse time feed with canned cycles", "G")
-    if it.feed <= 0:
-        raise it.error(block, "Cannot feed with zero feed rate", "G")
+    if st.inverse_time:
+        raise st.error(block, "Cannot use inverse time feed with canned cycles", "G")
+    if st.feed <= 0:
+        raise st.error(block, "Cannot feed with zero feed rate", "G")
     for letter in "abc":
         if letter in w:
-            raise it.error(block, f"Cannot put an {letter} in canned cycle", letter)
-    same = it.motion == motion
-    cyc = it.cycle
+            raise st.error(block, f"Cannot put an {letter} in canned cycle", letter)
+    same = st.motion == motion
+    cyc = st.cycle
     if "r" in w:
         r_word = w["r"]
     elif same:
         r_word = cyc["r"]
     else:
-        raise it.error(block, "R clearance plane unspecified in cycle", "G")
+        raise st.error(block, "R clearance plane unspecified in cycle", "G")
     repeats = 1
     if "l" in w:
         repeats = int(w["l"])
         if repeats == 0:
-            raise it.error(block, "Cannot do zero repeats of cycle", "L")
-    a, b, n = PLANE_AXES[it.plane]
+            raise st.error(block, "Cannot do zero repeats of cycle", "L")
+    a, b, n = PLANE_AXES[st.plane]
     name_n = "xyz"[n]
     if name_n in w:
         cc_word = w[name_n]
     elif same:
         cc_word = cyc["cc"]
     else:
-        raise it.error(
-            block, f"{name_n} value unspecified in {_PLANE[it.plane]} plane canned cycle", "G"
+        raise st.error(
+            block, f"{name_n} value unspecified in {_PLANE[st.plane]} plane canned cycle", "G"
         )
     dwell = q = 0.0
     if motion in (820, 890, 860, 840, 740):
@@ -72,26 +70,26 @@ def run(it: Interpreter, block: Block, motion: int) -> None:
         elif same and "p" in cyc:
             dwell = cyc["p"]
         elif motion in (820, 890):
-            raise it.error(block, f"Dwell time p word missing with {g_name(motion).lower()}", "G")
+            raise st.error(block, f"Dwell time p word missing with {g_name(motion).lower()}", "G")
     if motion in (730, 830):
         if "q" in w:
             q = w["q"]
         elif same:
             q = cyc["q"]
         else:
-            raise it.error(block, f"Q word missing with {g_name(motion).lower()}", "G")
+            raise st.error(block, f"Q word missing with {g_name(motion).lower()}", "G")
         if q <= 0:
-            raise it.error(block, "Negative or zero q value used", "Q")
+            raise st.error(block, "Negative or zero q value used", "Q")
     if motion in (840, 740, 860):
-        _check_spindle(it, block, motion)
-    p = list(it.p)
+        _check_spindle(st, block, motion)
+    p = list(st.p)
     if "il" not in cyc:
         cyc["il"] = p[n]  # the initial level, latched for the whole series of cycle blocks
     initial = cyc["il"]
     letters = "xyz"
     polar = "@" in w or "^" in w  # G17 only (checked with the block)
     radius_step = theta_step = 0.0
-    if it.absolute:
+    if st.absolute:
         inc_a = inc_b = 0.0
         r = r_word
         cc = cc_word
@@ -111,20 +109,20 @@ def run(it: Interpreter, block: Block, motion: int) -> None:
         cc = r + cc_word
         aa, bb = p[a], p[b]
     if r < cc:
-        raise it.error(
+        raise st.error(
             block,
-            f"R less than {name_n} in cycle in {_PLANE[it.plane]} plane",
+            f"R less than {name_n} in cycle in {_PLANE[st.plane]} plane",
             "R" if "r" in w else "G",
         )
     pecks = math.ceil((r - cc) / q) if q > 0 else 0  # (at most; each 2 or 3 moves)
     count = repeats * (8 + 3 * pecks)  # at most: 3 to get there, 5 at the hole and out
     if count > MAX_BLOCK_MOVES:
         letter = "Q" if pecks * 3 > 8 and "q" in w else "L" if "l" in w else "G"
-        raise it.error(block, block_moves_error(count, f"G{motion / 10:g}", bound=True), letter)
-    line = it.move_line
-    feed = it.feed * it.scale
-    here = it.machine
-    emit = it.emit
+        raise st.error(block, block_moves_error(count, f"G{motion / 10:g}", bound=True), letter)
+    line = st.move_line
+    feed = st.feed * st.scale
+    here = st.machine
+    emit = st.emit
 
     def go(rapid: bool, ca: float, cb: float, cn: float) -> None:
         p[a], p[b], p[n] = ca, cb, cn
@@ -142,14 +140,14 @@ def run(it: Interpreter, block: Block, motion: int) -> None:
     if old < r:  # LinuxCNC rises to R where the tool stands
         go(True, p[a], p[b], r)
         old = current = r
-    clear = r if it.retract_r else old
-    delta = PECK_CLEARANCE[it.scale != 1.0]
+    clear = r if st.retract_r else old
+    delta = PECK_CLEARANCE[st.scale != 1.0]
     for k in range(repeats):
         aa += inc_a
         bb += inc_b
         if radius_step or theta_step:
             if aa == 0 and bb == 0:
-                raise it.error(
+                raise st.error(
                     block,
                     "Incremental motion with polar coordinates is indeterminate when at the origin",
                     "@" if "@" in w else "^",
@@ -185,33 +183,33 @@ def run(it: Interpreter, block: Block, motion: int) -> None:
             emit(Dwell(line, here(p), dwell))
             event("spindle", "off")
             go(True, aa, bb, clear)
-            event("spindle", it.spindle)
+            event("spindle", st.spindle)
         else:
             if motion in (820, 890):
                 emit(Dwell(line, here(p), dwell))
             if motion == 850:  # G85 bores out at feed to R, then rapids to the clear plane
                 go(False, aa, bb, r)
             go(motion != 890, aa, bb, clear)  # G89 feeds all the way out
-    it.p = p
+    st.p = p
     cyc.update(r=r_word, cc=cc_word, p=dwell, q=q)
     if motion in (840, 740):
-        it.warn(
+        st.warn(
             GCodeWarning(
-                f"{g_name(motion)} tapping feeds at F = {it.feed:g} (program units/min): the "
+                f"{g_name(motion)} tapping feeds at F = {st.feed:g} (program units/min): the "
                 "spindle must follow it at pitch × S and reverse at the bottom; this post "
                 "does not synchronise them",
-                it.src.name,
+                st.src.name,
                 block.line,
             )
         )
 
 
-def _check_spindle(it: Interpreter, block: Block, motion: int) -> None:
+def _check_spindle(st: Setup, block: Block, motion: int) -> None:
     """The spindle must turn, and the right way for the tap (LinuxCNC's rule)."""
     name = g_name(motion)
-    if it.spindle == "off":
-        raise it.error(block, f"Spindle not turning in {name}", "G")
-    if motion == 740 and it.spindle == "cw":
-        raise it.error(block, "Spindle turning clockwise in G74", "G")
-    if motion == 840 and it.spindle == "ccw":
-        raise it.error(block, "Spindle turning counterclockwise in G84", "G")
+    if st.spindle == "off":
+        raise st.error(block, f"Spindle not turning in {name}", "G")
+    if motion == 740 and st.spindle == "cw":
+        raise st.error(block, "Spindle turning clockwise in G74", "G")
+    if motion == 840 and st.spindle == "ccw":
+        raise st.error(block, "Spindle turning counterclockwise in G84", "G")

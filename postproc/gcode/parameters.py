@@ -24,6 +24,7 @@ import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
+from .control import Frame
 from .errors import GCodeError
 from .expressions import ExprError, not_finite
 
@@ -49,7 +50,8 @@ DEBUG_FLAG = 5599
 
 
 class Parameters:
-    """The parameters of one run: numbered, named, predefined, and call frames.
+    """The parameters of one run: numbered, named and predefined; the local names are
+    those of the control flow's current call frame (``frames``).
 
     ``live`` computes the read-only numbered parameters and ``predefined`` the
     predefined named ones, both from the interpreter's state, at each read.
@@ -64,6 +66,7 @@ class Parameters:
         predefined: Mapping[str, Callable[[], float]] | None = None,
         ini: Mapping[str, float] | None = None,
         ini_source: str = "",
+        frames: list[Frame] | None = None,
     ) -> None:
         self.values = [0.0] * SIZE
         for n, v in (initial or {}).items():
@@ -74,8 +77,8 @@ class Parameters:
         self.live = live or (lambda n: 0.0)
         self.predefined = dict(predefined or {})
         self.globals: dict[str, float] = {}
-        self.frames: list[dict[str, float]] = [{}]
-        self.saved: list[list[float]] = []
+        self.frames = frames if frames is not None else [Frame("", "none")]
+        """The control flow's call frames (the last one's locals are in scope)."""
         self.lenient = False
         """True while a subroutine definition is skipped: unknown names read as 0."""
         self.ini = ini
@@ -108,7 +111,7 @@ class Parameters:
                     raise not_finite(v, col)
                 return v
         else:
-            v = self.frames[-1].get(name)
+            v = self.frames[-1].locals.get(name)
             if v is not None:
                 return v
         if self.lenient:
@@ -140,7 +143,7 @@ class Parameters:
             if self.ini is not None and name.startswith("_ini[") and _ini_key(name) in self.ini:
                 return True
             return name in self.globals or name in self.predefined
-        return name in self.frames[-1]
+        return name in self.frames[-1].locals
 
     # -- writing ------------------------------------------------------------------
 
@@ -163,28 +166,25 @@ class Parameters:
         elif n.startswith("_"):
             self.globals[n] = value
         else:
-            self.frames[-1][n] = value
+            self.frames[-1].locals[n] = value
 
     # -- call frames ---------------------------------------------------------------
 
-    def enter(self, args: list[float] | None) -> None:
-        """A new call: fresh locals; with ``args`` (an O-word call) #1-#30 become them, the
-        caller's saved (an M98 call passes None and shares the caller's)."""
-        self.frames.append({})
+    def enter(self, frame: Frame, args: list[float] | None) -> None:
+        """A call entered in ``frame``: with ``args`` (an O-word call) #1-#30 become them,
+        the caller's saved in the frame (an M98 call passes None and shares the
+        caller's)."""
         if args is None:
-            self.saved.append([])
             return
         first = FIRST_ARGUMENT
-        self.saved.append(self.values[first : first + ARGUMENTS])
+        frame.saved = self.values[first : first + ARGUMENTS]
         padded = [*args, *([0.0] * (ARGUMENTS - len(args)))]
         self.values[first : first + ARGUMENTS] = padded
 
-    def leave(self) -> None:
-        """The call returns: its locals vanish and the caller's #1-#30 come back."""
-        self.frames.pop()
-        saved = self.saved.pop()
-        if saved:
-            self.values[FIRST_ARGUMENT : FIRST_ARGUMENT + ARGUMENTS] = saved
+    def leave(self, frame: Frame) -> None:
+        """The call of ``frame`` returned: the caller's #1-#30 come back."""
+        if frame.saved:
+            self.values[FIRST_ARGUMENT : FIRST_ARGUMENT + ARGUMENTS] = frame.saved
 
 
 def _ini_key(name: str) -> str:

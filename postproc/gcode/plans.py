@@ -15,36 +15,34 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 from .codes import FAST_WORDS
 from .control import Jump
 from .expressions import ExprError
+from .moves import NOTHING, fast_lane
 from .parameters import READ_ONLY
 from .parser import Assign, Statement, Word
-
-if TYPE_CHECKING:
-    from .interpreter import Interpreter
+from .setup import Setup
 
 Plan = Callable[[], "bool | Jump | None"]
 SLOTS = {letter.lower(): k for k, letter in enumerate(FAST_WORDS)}
 """The fast lane's value slots (its ``v``), by word letter."""
 
 
-def plan_of(it: Interpreter, stmt: Statement) -> Plan | None:
+def plan_of(st: Setup, stmt: Statement) -> Plan | None:
     """The plan of a parsed line without a comment, or None where it has none."""
     if stmt.oword is not None:
-        return _oword(it, stmt) if not stmt.items else None
+        return _oword(st, stmt) if not stmt.items else None
     items = stmt.items
     if not items:
         return None
     if all(type(item) is Assign for item in items):
-        return _assignments(it, items)
-    return _motion(it, items)
+        return _assignments(st, items)
+    return _motion(st, items)
 
 
-def _assignments(it: Interpreter, items: list) -> Plan | None:
-    params = it.params
+def _assignments(st: Setup, items: list) -> Plan | None:
+    params = st.params
     targets: list[int | str] = []
     for item in items:
         target = item.target
@@ -76,7 +74,7 @@ def _assignments(it: Interpreter, items: list) -> Plan | None:
 
         def one_local() -> bool | None:
             try:
-                params.frames[-1][name] = fn(params)
+                params.frames[-1].locals[name] = fn(params)
             except ExprError:
                 return None
             return True
@@ -95,7 +93,7 @@ def _assignments(it: Interpreter, items: list) -> Plan | None:
     return assign
 
 
-def _motion(it: Interpreter, items: list) -> Plan | None:
+def _motion(st: Setup, items: list) -> Plan | None:
     slots: dict[str, int] = {}
     g = -1
     for item in items:
@@ -111,11 +109,10 @@ def _motion(it: Interpreter, items: list) -> Plan | None:
             return None
         slots[item.letter] = slot
     words = [(slots[item.letter], item.node) for item in items if item.letter != "g"]
-    fast = it._fast_lane
-    params = it.params
+    params = st.params
 
     def move() -> bool | None:
-        if not it.fast_ok:
+        if not st.fast_ok:
             return None
         v = [math.nan] * 9
         try:
@@ -125,100 +122,36 @@ def _motion(it: Interpreter, items: list) -> Plan | None:
             return None
         if v[8] < 0:  # a negative feed: the full way says so
             return None
-        got = fast(g, v, it.move_line)
+        got = fast_lane(st, g, v, st.move_line)
         if got is None:
             return None
-        it._started = True
-        if got is not it.NOTHING:
-            it.emit(got)
+        st.started = True
+        if got is not NOTHING:
+            st.emit(got)
         return True
 
     return move
 
 
-def _oword(it: Interpreter, stmt: Statement) -> Plan | None:
-    """while / endwhile / if / else / endif in their steady state (see the module doc)."""
+def _oword(st: Setup, stmt: Statement) -> Plan | None:
+    """while / endwhile / if / else / endif in their steady state (see the module doc):
+    the control flow's :meth:`~.control.Flow.rerun`."""
     ow = stmt.oword
     assert ow is not None
     kind, label, node = ow.kind, ow.label, ow.value
     if not isinstance(label, str) or kind not in ("while", "endwhile", "if", "else", "endif"):
         return None
-    flow, params = it.flow, it.params
+    flow, params = st.flow, st.params
+    condition = None
+    if node is not None:
 
-    def value() -> float:
-        return node.const if node.const is not None else node.fn(params)
-
-    def here_label(name: str, wanted: str):
-        found = flow.labels.get(name)
-        if found is None or found.kind != wanted:
-            return None
-        return found
-
-    def opened(opener: str) -> tuple[str, float] | None:
-        """(label, condition) of a while or if read again where it was first read."""
-        if flow.defining or node is None:
-            return None
-        name = flow.scoped(opener, label)
-        found = here_label(name, opener)
-        if found is None or found.mark.line != it.line_no or found.source != it.src.name:
-            return None
-        try:
-            return name, value()
-        except ExprError:
-            return None
-
-    if kind == "while":
-
-        def while_() -> bool | None:
-            got = opened("while")
-            if got is None:
+        def condition() -> float | None:
+            try:
+                return node.const if node.const is not None else node.fn(params)
+            except ExprError:
                 return None
-            if not got[1]:
-                flow.skip_to(got[0], it.line_no)
-            return True
 
-        return while_
-    if kind == "endwhile":
+    def rerun() -> bool | Jump | None:
+        return flow.rerun(kind, label, (st.src.name, st.line_no), condition)
 
-        def endwhile() -> bool | Jump | None:
-            if flow.defining:
-                return None
-            found = here_label(flow.scoped("endwhile", label), "while")
-            if found is None:
-                return None
-            return Jump(found.source, found.mark)
-
-        return endwhile
-    if kind == "if":
-
-        def if_() -> bool | None:
-            got = opened("if")
-            if got is None:
-                return None
-            flow.executed_if = bool(got[1])
-            if not got[1]:
-                flow.skip_to(got[0], it.line_no)
-            return True
-
-        return if_
-    if kind == "else":
-
-        def else_() -> bool | None:
-            if flow.defining:
-                return None
-            name = flow.scoped("else", label)
-            if here_label(name, "if") is None:
-                return None
-            if flow.executed_if:
-                flow.skip_to(name, it.line_no)
-            return True
-
-        return else_
-
-    def endif() -> bool | None:
-        if flow.defining or here_label(flow.scoped("endif", label), "if") is None:
-            return None
-        flow.executed_if = True
-        return True
-
-    return endif
+    return rerun
