@@ -78,6 +78,15 @@ def wide(fn, v: float) -> float:
     return float(fn((np.longdouble(v) * PI_L) / 180))
 
 
+def c_int(x: float) -> float:
+    """C's ``(int)`` of a double on x86-64 (cvttsd2si): toward zero, and INT_MIN for a
+    NaN, an infinity or a value whose integer part an int cannot hold."""
+    if not math.isfinite(x):
+        return -(2.0**31)
+    t = math.trunc(x)
+    return float(t) if -(2**31) <= t < 2**31 else -(2.0**31)
+
+
 def unary(name: str, v: float) -> float:
     """LinuxCNC's execute_unary, in Python (degrees in and out); its result is checked
     as a real value, so a NaN or an infinity out of it is an error."""
@@ -94,7 +103,7 @@ def unary(name: str, v: float) -> float:
             "TAN": lambda: wide(np.tan, v),
             "FIX": lambda: float(math.floor(v)),
             "FUP": lambda: float(math.ceil(v)),
-            "ROUND": lambda: float(math.floor(abs(v) + 0.5)) * (1 if v >= 0 else -1),
+            "ROUND": lambda: c_int(v + (-0.5 if v < 0 else 0.5)),
             "SQRT": lambda: math.sqrt(v),
             "EXP": lambda: math.exp(v),
             "LN": lambda: math.log(v),
@@ -212,6 +221,32 @@ def test_precedence_examples_by_hand():
     for expr, want in cases.items():
         (move,) = [m for m in parse_text(f"G21\nG0 X{expr}\nM2\n") if isinstance(m, Rapid)]
         assert math.isclose(move.end[0], want, abs_tol=1e-12), expr
+
+
+def test_round_past_an_int_or_of_nan_is_int_min_as_rs274_computes_it():
+    """LinuxCNC's ROUND is C's ``(int)(v ± 0.5)``: a value past an int, or NaN (0 MOD 0
+    inside an expression), converts to INT_MIN on x86-64 (rs274 prints -2147483648 for
+    each of these); FIX and FUP are floor and ceil, with no such limit."""
+    cases = {
+        "ROUND[3000000000]": -2147483648.0,
+        "ROUND[-3000000000.5]": -2147483648.0,
+        "ROUND[0 MOD 0]": -2147483648.0,
+        "ROUND[2147483647.4]": 2147483647.0,
+        "ROUND[-2147483648.4]": -2147483648.0,
+        "ROUND[-2.5]": -3.0,
+        "FIX[3000000000.5]": 3000000000.0,
+    }
+    for expr, want in cases.items():
+        (move,) = [m for m in parse_text(f"G21\nG0 X[{expr}]\nM2\n") if isinstance(m, Rapid)]
+        assert move.end[0] == want, expr
+
+
+@pytest.mark.skipif(oracle.RS274 is None, reason=oracle.SKIP_REASON)
+def test_round_matches_rs274_past_an_int():
+    program = "G21\n#1 = ROUND[0 MOD 0]\n#2 = ROUND[3000000000]\nG0 X#1 Y#2\nM2\n"
+    theirs = oracle.run_program(program)
+    ours = compare.ours(parse_text(program))
+    assert compare.first_difference(ours, theirs.motions, 1e-4) is None
 
 
 # -- whole programs against rs274 ------------------------------------------------------

@@ -247,8 +247,9 @@ def _unary(name: str, v: float, col: int | None) -> float:
         if v <= 0.0:
             raise ExprError("Zero or negative argument to ln", col)
         return math.log(v)
-    if name == "round":
-        return float(math.floor(v + 0.5) if v >= 0.0 else math.ceil(v - 0.5))
+    if name == "round":  # C's (int) of v ± 0.5: past an int (or NaN), INT_MIN on x86-64
+        r = v - 0.5 if v < 0.0 else v + 0.5
+        return float(int(r)) if -2147483649.0 < r < 2147483648.0 else -2147483648.0
     # sqrt
     if v < 0.0:
         raise ExprError("Negative argument to sqrt", col)
