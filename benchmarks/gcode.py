@@ -289,8 +289,20 @@ def main() -> None:
     ap.add_argument("--big", type=int, default=2_000_000)
     ap.add_argument("--baseline", metavar="DIR", help="a checkout of an earlier revision")
     ap.add_argument("--runs", type=int, default=5, help="pairs of the side-by-side runs")
+    ap.add_argument(
+        "--only", choices=("styles", "bombs", "side", "wild"), help="print one part alone"
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
+        if args.only is not None:
+            part = {
+                "styles": lambda: styles(tmp, 60_000),
+                "bombs": bombs,
+                "side": lambda: side_by_side(tmp, args.baseline, args.runs),
+                "wild": lambda: wild(tmp, 3),
+            }
+            part[args.only]()
+            return
         small, big = Path(tmp, "small.ngc"), Path(tmp, "big.ngc")
         write_program(small, args.lines)
         write_program(big, args.big)

@@ -239,8 +239,9 @@ def test_help_loads_neither_numpy_nor_the_compiler(tmp_path):
 
 
 def test_a_short_parse_loads_no_compiled_code_and_a_long_one_does(tmp_path):
-    """A program of a few lines is read in Python; past the lexer's PYTHON_LINES the
-    compiled reader takes over (and reads the same moves)."""
+    """A program of a few lines is read in Python, without numpy (nothing in it needs
+    an array: a program placed, or SIN, COS and TAN, load it); past the lexer's
+    PYTHON_LINES the compiled reader takes over (and reads the same moves)."""
     from postproc.gcode.lexer import PYTHON_LINES
 
     short, long = tmp_path / "short.ngc", tmp_path / "long.ngc"
@@ -249,5 +250,8 @@ def test_a_short_parse_loads_no_compiled_code_and_a_long_one_does(tmp_path):
         "".join(f"N{k} G1 X{k % 7}.5 Y-{k % 3} F300.\n" for k in range(PYTHON_LINES * 2))
     )
     parse = "from postproc.cli.main import main\nmain(['parse', {!r}])"
-    assert _loaded_after(parse.format(str(short)))[1] is False
+    assert _loaded_after(parse.format(str(short))) == (False, False)
     assert _loaded_after(parse.format(str(long)))[1] is True
+    trig = tmp_path / "trig.ngc"
+    trig.write_text("G1 X[COS[60]] F100\nM2\n")
+    assert _loaded_after(parse.format(str(trig))) == (True, False)

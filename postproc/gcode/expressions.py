@@ -29,9 +29,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import cache
 from typing import Any
-
-import numpy as np
 
 DIGITS = frozenset("0123456789")
 """The digits a number is made of (ASCII only: not every character ``isdigit`` takes)."""
@@ -199,12 +198,19 @@ def _combine(op: str, left: Node, right: Node, col: int | None) -> Node:
 # -- unary functions -----------------------------------------------------------------
 
 _DEG = math.pi / 180.0
-_PI_L = np.longdouble("3.14159265358979323846264338327950288")
-"""LinuxCNC's ``M_PIl``: pi in C's long double."""
 
 
-def _trig(v: float, fast: Callable[[float], float], wide: Any) -> float:
-    """``wide`` (numpy's long double) of ``v`` degrees, as LinuxCNC's C++ takes it:
+@cache
+def _long_double() -> Any:
+    """numpy, and LinuxCNC's ``M_PIl`` (pi in C's long double): loaded at the first
+    SIN, COS or TAN, so that reading a program without them never imports numpy."""
+    import numpy as np
+
+    return np, np.longdouble("3.14159265358979323846264338327950288")
+
+
+def _trig(v: float, fast: Callable[[float], float], wide: str) -> float:
+    """numpy's ``wide`` (its long double) of ``v`` degrees, as LinuxCNC's C++ takes it:
     ``cos((v * M_PIl) / 180.0)`` is long double all the way through (``cosl``). In
     double the result is as close in absolute terms below 10^4 degrees, but not near
     the zeros of SIN and COS and the poles of TAN, where it is all there is: TAN[90]
@@ -213,7 +219,8 @@ def _trig(v: float, fast: Callable[[float], float], wide: Any) -> float:
     with math (``fast``), whose NaN is an error where the value is read."""
     if not math.isfinite(v):
         return fast(v * _DEG)
-    return float(wide((np.longdouble(v) * _PI_L) / 180))
+    np, pi_l = _long_double()
+    return float(getattr(np, wide)((np.longdouble(v) * pi_l) / 180))
 
 
 def _unary(name: str, v: float, col: int | None) -> float:
@@ -229,11 +236,11 @@ def _unary(name: str, v: float, col: int | None) -> float:
             raise ExprError("Argument to asin out of range", col)
         return math.asin(v) / _DEG
     if name == "cos":
-        return _trig(v, math.cos, np.cos)
+        return _trig(v, math.cos, "cos")
     if name == "sin":
-        return _trig(v, math.sin, np.sin)
+        return _trig(v, math.sin, "sin")
     if name == "tan":
-        return _trig(v, math.tan, np.tan)
+        return _trig(v, math.tan, "tan")
     if name == "exp":
         try:
             return math.exp(v)

@@ -8,7 +8,7 @@ itself instead of receiving a million canonical moves through a pipe.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from ..canon import Event, Move
@@ -22,10 +22,10 @@ from ..gcode import (
 )
 from ..gcode.budget import MAX_WORK
 from ..gcode.inifile import IniSettings
-from .fixture import Fixture
 
 if TYPE_CHECKING:
     from ..machine import Machine
+    from .fixture import Fixture
 
 
 @dataclass(frozen=True)
@@ -43,10 +43,11 @@ class Program:
     """``program`` is a file path, or the program text itself when ``text`` is True;
     ``source`` names it in messages. The rest are the interpreter's options (see
     :class:`~postproc.gcode.Interpreter`) and where the program's zero sits on the
-    plate. ``var_out`` is the parameter file written when the program has run to its
-    end (as LinuxCNC writes it on exit: the parameters ``var_in`` lists, and the
-    required ones). ``own_folder`` False keeps ``o<name> call`` out of the program
-    file's folder (the subroutine path only). ``ini`` is what a LinuxCNC INI file sets."""
+    plate (None: at its zero). ``var_out`` is the parameter file written when the
+    program has run to its end (as LinuxCNC writes it on exit: the parameters
+    ``var_in`` lists, and the required ones). ``own_folder`` False keeps ``o<name>
+    call`` out of the program file's folder (the subroutine path only). ``ini`` is
+    what a LinuxCNC INI file sets."""
 
     program: str
     text: bool
@@ -54,7 +55,7 @@ class Program:
     strict: bool = False
     block_delete: bool = False
     parameters: dict[int, float] | None = None
-    fixture: Fixture = field(default_factory=Fixture)
+    fixture: Fixture | None = None
     tools: ToolTable | None = None
     subroutine_path: tuple[str, ...] = ()
     max_blocks: int = MAX_WORK
@@ -63,6 +64,15 @@ class Program:
     var_out: str | None = None
     own_folder: bool = True
     ini: IniSettings | None = None
+
+    def placing(self) -> Fixture:
+        """Where the program's zero sits on the plate (no fixture: at the plate's zero;
+        loaded only for a program placed, so that reading one never loads numpy)."""
+        if self.fixture is not None:
+            return self.fixture
+        from .fixture import Fixture
+
+        return Fixture()
 
     def on(self, machine: Machine) -> Program:
         """The program read as ``machine``'s file says: its tool table unless one was
@@ -107,7 +117,7 @@ class Program:
 
     def position_of(self, start: tuple[float, ...]) -> tuple[float, ...]:
         """Where the program sees the plate position ``start``, through the fixture."""
-        return tuple(float(v) for v in self.fixture.to_machine(start))
+        return tuple(float(v) for v in self.placing().to_machine(start))
 
     def placed_moves(
         self,
@@ -118,7 +128,7 @@ class Program:
     ) -> Iterator[Move]:
         """The moves on the plate, the program starting where the plate position ``start``
         puts it through the fixture; ``tool`` hears of each tool offset taken into use."""
-        moves = self.fixture.apply(self.moves(self.position_of(start), warn, check), self.source)
+        moves = self.placing().apply(self.moves(self.position_of(start), warn, check), self.source)
         return moves if tool is None else _watch_tools(moves, tool)
 
 
