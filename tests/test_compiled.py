@@ -107,7 +107,8 @@ def test_numba_is_used_as_released():
         "before = functions()\n"
         "import numpy as np\n"
         "from postproc.machine import kernels\n"
-        "kernels.rotation_entries(np.zeros((3, 2)), np.empty((9, 2)))\n"
+        "a, b, out = np.zeros((2, 3)), np.ones((2, 3)), np.empty(2)\n"
+        "kernels.segment_rows(a, b, a + [0.0, 0.0, 1.0], b, out)\n"
         "import postproc.motion.trajectory, postproc.gcode.lexer_compiled\n"
         "after = functions()\n"
         "changed = [k for k, f in before.items() if after.get(k, f) is not f]\n"
@@ -370,3 +371,4 @@ def test_the_collector_runs_less_often_inside_a_compile_and_as_before_after_it(t
     restored, compiles, raised, rest_kept, default_lower = run.stdout.split()
     assert int(compiles) >= 2  # the kernel and at least one nested compile
     assert (restored, raised, rest_kept, default_lower) == ("True",) * 4
+

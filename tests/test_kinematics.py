@@ -289,3 +289,52 @@ def test_leg_lengths_from_features_match_the_inverse(paper):
     )
     lengths = kin.leg_lengths(paper, feats)
     np.testing.assert_allclose(lengths.T, kin.inverse(paper, poses), atol=1e-9)
+
+
+def test_each_convention_gives_the_same_bits_in_numpy_and_compiled():
+    """machine/convention.py states each convention once; numpy runs it over whole rows,
+    the kernels compile it inline and run it sample by sample: the two agree bit for
+    bit (rotation, Euler rate axes, leg vectors, twist rows, Euler extraction), gimbal
+    lock included."""
+    from numba import njit
+
+    from postproc.machine import convention, kernels
+
+    @njit
+    def per_sample(angles, f, plate, base, out_r, out_e, out_d, out_w, out_rpy):
+        for j in range(angles.shape[1]):
+            r, p, y = angles[0, j], angles[1, j], angles[2, j]
+            cr, sr, cp, sp = np.cos(r), np.sin(r), np.cos(p), np.sin(p)
+            cy, sy = np.cos(y), np.sin(y)
+            kernels.rotation_of(cr, sr, cp, sp, cy, sy, out_r, j)
+            kernels.rate_axes_of(cp, sp, cy, sy, out_e, j)
+            out_d[0, j], out_d[1, j], out_d[2, j] = kernels.leg_vector(
+                f, j, plate[0], plate[1], plate[2], base[0], base[1], base[2]
+            )
+            out_w[0, j], out_w[1, j], out_w[2, j] = kernels.angular_row(
+                f[9, j], f[10, j], f[11, j], out_d[0, j], out_d[1, j], out_d[2, j]
+            )
+            e = out_r
+            out_rpy[0, j], out_rpy[1, j], out_rpy[2, j] = kernels.euler_of(
+                e[0, j], e[1, j], e[3, j], e[4, j], e[6, j], e[7, j], e[8, j]
+            )
+
+    rng = np.random.default_rng(7)
+    n = 400
+    angles = rng.uniform(-3.2, 3.2, (3, n))
+    angles[1, :20] = np.pi / 2  # gimbal lock: roll is 0, yaw takes the turn
+    f = rng.normal(0.0, 100.0, (12, n))
+    plate, base = np.array([120.0, -35.5, 8.0]), np.array([-210.0, 40.25, 0.0])
+    outs = [np.empty((9, n)), np.empty((9, n)), np.empty((3, n)), np.empty((3, n))]
+    rpy = np.empty((3, n))
+    per_sample(angles, f, plate, base, *outs, rpy)
+
+    R = np.empty((9, n))
+    convention.rotation_entries(angles, R)
+    E = convention.euler_rate_axes(angles[1], angles[2]).reshape(9, n)
+    d = np.array(convention.leg_vector(f, convention.ALL, *plate, *base))
+    w = np.array(convention.angular_row(f[9], f[10], f[11], *d))
+    for mine, theirs in zip((R, E, d, w), outs, strict=True):
+        assert np.array_equal(mine, theirs)
+    assert np.array_equal(convention.euler_from_entries(R), rpy)
+    assert np.all(rpy[0, :20] == 0.0)

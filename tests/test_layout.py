@@ -238,6 +238,23 @@ def test_help_loads_neither_numpy_nor_the_compiler(tmp_path):
     assert _loaded_after(code) == (False, False)
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["machine", "show", "paper"],
+        ["machine", "check", "paper"],
+        ["machine", "list"],
+        ["ik", "--pose", "0", "0", "50", "1", "-2", "3"],
+        ["fk", "--legs", "450", "450", "450", "450", "450", "450"],
+    ],
+)
+def test_commands_that_run_no_kernel_load_no_compiler(argv):
+    """The bed's geometry at a pose or two is element-wise numpy (the conventions of
+    machine/convention.py): these commands never load numba."""
+    code = f"from postproc.cli.main import main\nmain({argv!r})"
+    assert _loaded_after(code)[1] is False
+
+
 def test_a_short_parse_loads_no_compiled_code_and_a_long_one_does(tmp_path):
     """A program of a few lines is read in Python, without numpy (nothing in it needs
     an array: a program placed, or SIN, COS and TAN, load it); past the lexer's

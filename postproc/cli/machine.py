@@ -31,11 +31,11 @@ def _machine_show(args: argparse.Namespace) -> int:
 
 def _machine_check(args: argparse.Namespace) -> int:
     from .. import machine as machine_mod
-    from ..checks import limits as checks
+    from ..checks.home import home_report
     from ..machine import kinematics as kin
 
     m = machine_mod.load(args.name)
-    problems = checks.home_report(m)
+    problems = home_report(m)
     if problems:
         for field, msg in problems:
             print(InputError(msg, args.name, field=field), file=sys.stderr)

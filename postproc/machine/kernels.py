@@ -1,21 +1,14 @@
-"""Structure-of-arrays kernels: each convention of the package computed in one place.
+"""Compiled kernels of the bed's geometry: the conventions compiled inline, and the loops.
 
 Every array here is laid out component-major: a rotation is its nine row-major
 entries ``(9, n)``, a vector field over six legs is ``(3, 6, n)``, so each entry
 is one contiguous row and the loops vectorise over samples. Angles are radians
 inside these kernels; the degree interfaces live in their callers.
 
-Conventions (stated once, here and in docs/kinematics.md):
-
-- R = Rz(yaw)·Ry(pitch)·Rx(roll), mapping top-plate vectors into the base frame.
-- Euler extraction returns pitch in [-π/2, π/2]; at gimbal lock (cos pitch = 0)
-  roll is 0 and yaw carries the whole turn about the vertical.
-- The spatial angular velocity of R for Euler rates (ṙ, ṗ, ẏ) is
-  ω = ṙ·Rz·Ry·x̂ + ṗ·Rz·ŷ + ẏ·ẑ = E(pitch, yaw)·(ṙ, ṗ, ẏ).
-- A leg's twist row is [u, (B − T) × u]: u the leg's unit vector, B its base
-  joint, T the plate origin; l̇ = u·v + ((B − T) × u)·ω for the plate's linear
-  velocity v and angular velocity ω, both in the base frame. (It equals
-  (R·P) × u, since the leg vector d = T + R·P − B is parallel to u.)
+The conventions themselves are stated once, in :mod:`.convention`; here each is
+compiled inline for the kernels that call it sample by sample (the planner, the
+checks, the workspace), beside the kernels of this module. Importing this module
+loads numba: only what runs a kernel imports it.
 """
 
 from __future__ import annotations
@@ -23,75 +16,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ..runtime.compiled import compiled
+from . import convention
 
-
-@compiled(inline="always")
-def rotation_of(cr, sr, cp, sp, cy, sy, out, j):  # pragma: no cover - compiled
-    """R = Rz(yaw)·Ry(pitch)·Rx(roll) from the cosines and sines of roll, pitch and yaw:
-    its row-major entries into out[0..8, j]. The one statement of the convention."""
-    out[0, j] = cy * cp
-    out[1, j] = cy * sp * sr - sy * cr
-    out[2, j] = cy * sp * cr + sy * sr
-    out[3, j] = sy * cp
-    out[4, j] = sy * sp * sr + cy * cr
-    out[5, j] = sy * sp * cr - cy * sr
-    out[6, j] = -sp
-    out[7, j] = cp * sr
-    out[8, j] = cp * cr
-
-
-@compiled()
-def _rotation_rows(angles, out):  # pragma: no cover - compiled
-    for j in range(angles.shape[1]):
-        r, p, y = angles[0, j], angles[1, j], angles[2, j]
-        rotation_of(
-            math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y), out, j
-        )
-
-
-def rotation_entries(angles_rad: NDArray[np.float64], out: NDArray[np.float64]) -> None:
-    """Fill the first n columns of ``out`` (9, m ≥ n, C order) with the row-major entries
-    of R for roll, pitch, yaw ``(3, n)`` (the angles in any layout: one compiled signature)."""
-    _rotation_rows(np.ascontiguousarray(angles_rad), out)
-
-
-@compiled(inline="always")
-def euler_of(f0, f1, f3, f4, f6, f7, f8):  # pragma: no cover - compiled
-    """Roll, pitch, yaw (rad) of R from its row-major entries 0, 1, 3, 4, 6, 7, 8: the one
-    statement of the extraction. Pitch is in [-π/2, π/2]; at gimbal lock roll is 0."""
-    pitch = math.asin(min(1.0, max(-1.0, -f6)))
-    if math.hypot(f0, f3) < 1e-12:
-        return 0.0, pitch, math.atan2(-f1, f4)
-    return math.atan2(f7, f8), pitch, math.atan2(f3, f0)
-
-
-@compiled()
-def _euler_rows(f, out):  # pragma: no cover - compiled
-    for j in range(f.shape[1]):
-        out[0, j], out[1, j], out[2, j] = euler_of(
-            f[0, j], f[1, j], f[3, j], f[4, j], f[6, j], f[7, j], f[8, j]
-        )
-
-
-def euler_from_entries(f: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Roll, pitch, yaw (3, n) in radians from row-major rotation entries ``f`` (≥ 9, n)."""
-    out = np.empty((3, f.shape[1]))
-    _euler_rows(np.ascontiguousarray(f[:9]), out)
-    return out
-
-
-@compiled(inline="always")
-def leg_vector(f, j, px, py, pz, bx, by, bz):  # pragma: no cover - compiled
-    """d = R·P + T − B for plate joint P and base joint B at sample j of features f (12, n)
-    (R's row-major entries, then T): the one statement of a leg's vector."""
-    return (
-        f[0, j] * px + f[1, j] * py + f[2, j] * pz + f[9, j] - bx,
-        f[3, j] * px + f[4, j] * py + f[5, j] * pz + f[10, j] - by,
-        f[6, j] * px + f[7, j] * py + f[8, j] * pz + f[11, j] - bz,
-    )
+rotation_of = compiled(inline="always")(convention.rotation_of)
+euler_of = compiled(inline="always")(convention.euler_of)
+leg_vector = compiled(inline="always")(convention.leg_vector)
+angular_row = compiled(inline="always")(convention.angular_row)
+rate_axes_of = compiled(inline="always")(convention.rate_axes_of)
 
 
 @compiled(inline="always", error_model="numpy")
@@ -164,47 +97,6 @@ def singular_extremes(A, tol):  # pragma: no cover - compiled
         )
         hi, lo = max(hi, s), min(lo, s)
     return hi, lo
-
-
-@compiled(inline="always")
-def rate_axes_of(cp, sp, cy, sy, out, j):  # pragma: no cover - compiled
-    """E for R = Rz(yaw)·Ry(pitch)·Rx(roll) from the cosines and sines of pitch and yaw:
-    its row-major entries into out[0..8, j]. Column k is the spatial angular velocity
-    per unit rate of roll, pitch, yaw: (cy·cp, sy·cp, −sp), (−sy, cy, 0), (0, 0, 1)."""
-    out[0, j], out[1, j], out[2, j] = cy * cp, -sy, 0.0
-    out[3, j], out[4, j], out[5, j] = sy * cp, cy, 0.0
-    out[6, j], out[7, j], out[8, j] = -sp, 0.0, 1.0
-
-
-@compiled()
-def _rate_axes_rows(pitch, yaw, out):  # pragma: no cover - compiled
-    for j in range(len(pitch)):
-        rate_axes_of(
-            math.cos(pitch[j]), math.sin(pitch[j]), math.cos(yaw[j]), math.sin(yaw[j]), out, j
-        )
-
-
-def euler_rate_axes(pitch: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.float64]:
-    """E (3, 3, n): column k is the angular velocity per unit rate of roll, pitch, yaw."""
-    out = np.empty((9, len(pitch)))
-    _rate_axes_rows(np.ascontiguousarray(pitch), np.ascontiguousarray(yaw), out)
-    return out.reshape(3, 3, -1)
-
-
-@compiled(inline="always")
-def angular_row(rx, ry, rz, ux, uy, uz):  # pragma: no cover - compiled
-    """The angular half of one twist row, w = r × u with r = B − T: what
-    :func:`angular_rows` computes for arrays, for compiled callers."""
-    return ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux
-
-
-def angular_rows(r: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The angular half of the twist rows, w = r × u (3, 6, n), with r = B − T (3, 6, n)."""
-    w = np.empty(np.broadcast_shapes(r.shape, u.shape))
-    np.subtract(r[1] * u[2], r[2] * u[1], out=w[0])
-    np.subtract(r[2] * u[0], r[0] * u[2], out=w[1])
-    np.subtract(r[0] * u[1], r[1] * u[0], out=w[2])
-    return w
 
 
 @compiled(fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
@@ -291,3 +183,10 @@ def leg_rates(P, dP, ddP, base, plate, tip, R_home, R_work, q1, q2, J):  # pragm
         q2[i] = (dx * d2x + dy * d2y + dz * d2z) / q + (
             d1x * d1x + d1y * d1y + d1z * d1z - r1 * r1
         ) / q
+
+
+@compiled()
+def segment_rows(p1, q1, p2, q2, out):  # pragma: no cover - compiled
+    """out[k]: the least distance between segments p1[k]–q1[k] and p2[k]–q2[k]."""
+    for k in range(len(out)):
+        out[k] = segment_gap(p1[k], q1[k], p2[k], q2[k])

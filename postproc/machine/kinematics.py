@@ -10,7 +10,6 @@ stays bounded and no Python loop runs per pose.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 from itertools import combinations
@@ -18,8 +17,7 @@ from itertools import combinations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..runtime.compiled import compiled
-from .kernels import angular_rows, euler_rate_axes, leg_vector, rotation_entries, segment_gap
+from .convention import ALL, angular_rows, euler_rate_axes, leg_vector, rotation_entries
 from .model import Machine
 
 CHUNK = 8192
@@ -58,9 +56,9 @@ def _ik_tables(machine: Machine) -> tuple[NDArray[np.float64], NDArray[np.float6
 def inverse(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
     """Leg lengths (N, 6) in mm for poses (N, 6): |T + R·P_i − B_i| (paper eq 5).
 
-    Each sample is computed alone in one compiled pass per chunk, so a pose gives the
-    same bits in any batch (a matrix product through BLAS did not: its blocking
-    depends on the batch's length, and one length in a thousand came out an ulp off).
+    Each sample is computed element-wise, so a pose gives the same bits in any batch
+    (a matrix product through BLAS did not: its blocking depends on the batch's
+    length, and one length in a thousand came out an ulp off).
     """
     p = _as_poses(poses)
     n_all = len(p)
@@ -76,21 +74,14 @@ def inverse(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:
 
 
 def leg_lengths(machine: Machine, features: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Leg lengths (6, n) from features (12, n) without the leg vectors: |T + R·P_i − B_i|
-    in one compiled pass, sample by sample along each leg's contiguous rows."""
+    """Leg lengths (6, n) from features (12, n): |T + R·P_i − B_i|, each leg's row at
+    once (element-wise: a sample's lengths are the same bits in any batch)."""
     out = np.empty((6, features.shape[1]))
-    _lengths_rows(machine.plate_joints, machine.base_joints, np.ascontiguousarray(features), out)
-    return out
-
-
-@compiled()
-def _lengths_rows(plate, base, f, out):  # pragma: no cover - compiled
     for i in range(6):
-        px, py, pz = plate[i, 0], plate[i, 1], plate[i, 2]
-        bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
-        for j in range(f.shape[1]):
-            dx, dy, dz = leg_vector(f, j, px, py, pz, bx, by, bz)
-            out[i, j] = math.sqrt(dx * dx + dy * dy + dz * dz)
+        (px, py, pz), (bx, by, bz) = machine.plate_joints[i], machine.base_joints[i]
+        dx, dy, dz = leg_vector(features, ALL, px, py, pz, bx, by, bz)
+        np.sqrt(dx * dx + dy * dy + dz * dz, out=out[i])
+    return out
 
 
 def extension(machine: Machine, lengths: ArrayLike) -> NDArray[np.float64]:
@@ -213,14 +204,10 @@ def _segment_distance(
     shape = arrays[0].shape[:-1]
     flat = [np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 3) for x in arrays]
     out = np.empty(len(flat[0]))
-    _segment_rows(*flat, out)
+    from .kernels import segment_rows  # (the compiler loads where a kernel runs)
+
+    segment_rows(*flat, out)
     return out.reshape(shape)
-
-
-@compiled()
-def _segment_rows(p1, q1, p2, q2, out):  # pragma: no cover - compiled
-    for k in range(len(out)):
-        out[k] = segment_gap(p1[k], q1[k], p2[k], q2[k])
 
 
 def leg_distances(machine: Machine, poses: ArrayLike) -> NDArray[np.float64]:

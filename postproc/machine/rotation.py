@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .kernels import euler_from_entries, rotation_entries
+from .convention import euler_from_entries, rotation_entries
 
 
 def matrix_from_rpy(rpy_deg: ArrayLike) -> NDArray[np.float64]:
