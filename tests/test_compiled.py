@@ -372,3 +372,43 @@ def test_the_collector_runs_less_often_inside_a_compile_and_as_before_after_it(t
     assert int(compiles) >= 2  # the kernel and at least one nested compile
     assert (restored, raised, rest_kept, default_lower) == ("True",) * 4
 
+
+def test_a_portable_cache_is_built_for_the_generic_cpu_and_loads_without_compiling(tmp_path):
+    """``hexapod warmup --portable`` compiles for numba's generic CPU (each cached kernel's
+    key names it) and marks the cache; a later process given only the cache folder
+    finds the mark, compiles for that CPU too, and so loads every kernel (it says
+    nothing of compiling). The same program through a host-CPU cache gives the same
+    legs to within the planner's fast-math rounding."""
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CPU")}
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    cli = [sys.executable, "-m", "postproc.cli"]
+    warm = subprocess.run([*cli, "warmup", "--portable"], env=env, capture_output=True, text=True)
+    assert warm.returncode == 0, warm.stderr
+    assert (cache / "hexapod-portable-cache").is_file()
+    keys = set()
+    for index in cache.rglob("*.nbi"):
+        with index.open("rb") as f:
+            pickle.load(f)  # numba's version
+            _stamp, overloads = pickle.loads(f.read())
+        keys |= {key[1][1:] for key in overloads}  # (cpu name, features)
+    assert keys == {("generic", "")}
+    prog = tmp_path / "p.ngc"
+    prog.write_text(SMALL)
+    run = subprocess.run(
+        [*cli, "post", str(prog), "-o", str(tmp_path / "legs.npy")],
+        env=env, capture_output=True, text=True,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "preparing" not in run.stderr and "compiled" not in run.stderr
+    host = {**env, "NUMBA_CACHE_DIR": str(tmp_path / "host")}
+    run = subprocess.run(
+        [*cli, "post", str(prog), "-o", str(tmp_path / "host.npy")],
+        env=host, capture_output=True, text=True,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "preparing the compiled planner" in run.stderr  # (no mark there: its own CPU)
+    legs, theirs = np.load(tmp_path / "legs.npy"), np.load(tmp_path / "host.npy")
+    assert legs.shape == theirs.shape and legs.dtype == theirs.dtype
+    for name in legs.dtype.names:
+        assert np.allclose(legs[name], theirs[name], rtol=0, atol=1e-9), name

@@ -32,6 +32,13 @@ def register_warmup(sub: argparse._SubParsersAction) -> None:
         "them itself, and says so.",
     )
     p.add_argument(
+        "--portable",
+        action="store_true",
+        help="compile for numba's generic CPU, so that the cache loads on any machine of the "
+        "same architecture (an image or a package built once): processes that find the "
+        "cache marked so compile for that CPU too",
+    )
+    p.add_argument(
         "--record-kernels",
         action="store_true",
         help="instead, write postproc/runtime/kernels.json: the kernels each command group "
@@ -42,10 +49,11 @@ def register_warmup(sub: argparse._SubParsersAction) -> None:
 
 def run_warmup(args: argparse.Namespace) -> int:
     """Run each package's warm-up in its own process; say what each took."""
-    from ..runtime.compiled import uncompiled
-
     if args.record_kernels:
         return record_kernels()
+    if args.portable:
+        _portable()
+    from ..runtime.compiled import uncompiled
 
     targets = sorted(entry_points(group="hexapod.warmup"), key=lambda e: e.name)
     t0 = time.perf_counter()
@@ -61,6 +69,31 @@ def run_warmup(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     return 0
+
+
+def _portable() -> None:
+    """Compile for numba's generic CPU from here on (the warm-up's processes inherit
+    it), and mark the cache so: later processes then compile for it too."""
+    from ..errors import InputError
+    from ..runtime.portable import GENERIC, mark_path
+
+    if os.environ.get("NUMBA_CPU_NAME", GENERIC) != GENERIC:
+        raise InputError(
+            f"--portable compiles for numba's generic CPU, but NUMBA_CPU_NAME is "
+            f"{os.environ['NUMBA_CPU_NAME']!r}",
+            "NUMBA_CPU_NAME",
+        )
+    os.environ["NUMBA_CPU_NAME"] = GENERIC
+    mark = mark_path()
+    try:
+        mark.parent.mkdir(parents=True, exist_ok=True)
+        mark.write_text("kernels compiled for numba's generic CPU (hexapod warmup --portable)\n")
+    except OSError as exc:
+        raise InputError(
+            f"cannot mark the cache as portable ({exc.strerror}): set NUMBA_CACHE_DIR to a "
+            "folder that can be written",
+            str(mark.parent),
+        ) from None
 
 
 GROUPS: dict[str, list[str]] = {
