@@ -259,7 +259,7 @@ def test_a_short_parse_loads_no_compiled_code_and_a_long_one_does(tmp_path):
     """A program of a few lines is read in Python, without numpy (nothing in it needs
     an array: a program placed, or SIN, COS and TAN, load it); past the lexer's
     PYTHON_LINES the compiled reader takes over (and reads the same moves)."""
-    from postproc.gcode.lexer import PYTHON_LINES
+    from postproc.gcode.lexer import COMPILED_BYTES, PYTHON_LINES
 
     short, long = tmp_path / "short.ngc", tmp_path / "long.ngc"
     short.write_text("N10 G1 X1 F100 (cut)\nG1 X2\nM2\n")
@@ -269,6 +269,12 @@ def test_a_short_parse_loads_no_compiled_code_and_a_long_one_does(tmp_path):
     parse = "from postproc.cli.main import main\nmain(['parse', {!r}])"
     assert _loaded_after(parse.format(str(short))) == (False, False)
     assert _loaded_after(parse.format(str(long)))[1] is True
+    # more lines than PYTHON_LINES in fewer bytes than COMPILED_BYTES: read in Python to
+    # its end (the compiler loaded for its last lines would cost more than them)
+    mid = tmp_path / "mid.ngc"
+    mid.write_text("".join(f"G1 X{k % 7}.5 F300\n" for k in range(PYTHON_LINES + 5000)))
+    assert mid.stat().st_size < COMPILED_BYTES
+    assert _loaded_after(parse.format(str(mid)))[1] is False
     trig = tmp_path / "trig.ngc"
     trig.write_text("G1 X[COS[60]] F100\nM2\n")
     assert _loaded_after(parse.format(str(trig))) == (True, False)

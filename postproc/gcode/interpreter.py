@@ -25,7 +25,7 @@ from .errors import GCodeError, GCodeWarning
 from .execute import execute
 from .expressions import DIGITS, ExprError
 from .inifile import IniSettings
-from .lexer import COMPILED_BYTES, lex
+from .lexer import reader
 from .moves import NOTHING, fast_lane
 from .parser import Statement, parse
 from .plans import Plan, plan_of
@@ -137,8 +137,7 @@ class Interpreter:
     def _lines(self) -> Iterator[Move]:
         st = self.st
         fast = fast_lane
-        known = st.main.size()
-        large = known is not None and known >= COMPILED_BYTES
+        lex = reader(st.main.size())
         out = st.out
         cutter = st.cutter
         size = LEX_CHUNK
@@ -156,7 +155,7 @@ class Interpreter:
                 if st.check is not None:  # (a loop's passes are checked by charge)
                     st.check()
                 chunk = src.read(size)
-                lexed = lex(chunk, large) if chunk else None
+                lexed = lex(chunk) if chunk else None
                 if key is not None:
                     if len(chunks) >= CHUNKS_KEPT:
                         chunks.clear()

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 
 from .codes import FAST_COMMENTS as SPECIAL
 from .codes import FAST_WORDS as WORDS
@@ -54,23 +55,52 @@ _read = 0  # lines this process has read in Python
 _compiled = None  # the compiled reader, once loaded
 
 
-def lex(lines: list[bytes], large: bool = False) -> tuple[list[int], list[int], list[list[float]]]:
-    """For each line (bytes, as the source read them): 1 if plain (else 0), its G word's
-    digit (−1: none) and its values (X Y Z A B C I J F, NaN where absent), as lists for
-    the interpreter's loop. A byte outside ASCII makes a line not plain. ``large``: the
-    program is known to be at least ``COMPILED_BYTES`` long."""
-    global _read, _compiled
-    if _compiled is None and not large and _read + len(lines) <= PYTHON_LINES:
-        _read += len(lines)
-        return lex_python(lines)
+Lexed = tuple[list[int], list[int], list[list[float]]]
+"""For each line: 1 if plain (else 0), its G word's digit (−1: none) and its values (X Y
+Z A B C I J F, NaN where absent), as lists for the interpreter's loop."""
+
+
+def reader(size: int | None) -> Callable[[list[bytes]], Lexed]:
+    """The reader of a program of ``size`` bytes (None: not known, a stream), chosen at
+    its start. Compiled where the compiler is loaded already, for a program of
+    ``COMPILED_BYTES`` or more, and once this process has read ``PYTHON_LINES`` lines
+    in Python; a smaller program is read in Python to its end (loading the compiler
+    for its last lines would pay for both); a stream, in Python for the process's
+    first ``PYTHON_LINES`` lines and compiled after them (:func:`lex`)."""
+    if _compiled is not None or (
+        size is not None and (size >= COMPILED_BYTES or _read >= PYTHON_LINES)
+    ):
+        return _load()
+    return lex if size is None else _counted
+
+
+def lex(lines: list[bytes]) -> Lexed:
+    """A chunk of lines (bytes, as the source read them) lexed: in Python for the
+    process's first ``PYTHON_LINES`` lines, compiled after them. A byte outside ASCII
+    makes a line not plain."""
+    if _compiled is None and _read + len(lines) <= PYTHON_LINES:
+        return _counted(lines)
+    return _load()(lines)
+
+
+def _counted(lines: list[bytes]) -> Lexed:
+    """:func:`lex_python`, counting the lines this process has read in Python."""
+    global _read
+    _read += len(lines)
+    return lex_python(lines)
+
+
+def _load() -> Callable[[list[bytes]], Lexed]:
+    """The compiled reader (loading the compiler the first time)."""
+    global _compiled
     if _compiled is None:
         from . import lexer_compiled
 
         _compiled = lexer_compiled.lex
-    return _compiled(lines)
+    return _compiled
 
 
-def lex_python(lines: list[bytes]) -> tuple[list[int], list[int], list[list[float]]]:
+def lex_python(lines: list[bytes]) -> Lexed:
     """:func:`lex` in Python (what it does for a run's first lines)."""
     plain, g, vals = [], [], []
     for line in lines:
