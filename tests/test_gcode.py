@@ -462,6 +462,26 @@ def test_cli_parse_ndjson_and_exit_codes(tmp_path):
     assert "Traceback" not in strict.stderr
 
 
+def test_cli_parse_writes_each_move_as_json_dumps_of_its_dict(tmp_path, capsys):
+    """hexapod parse writes straight moves without the json module: every line is the
+    text json.dumps gives of the move's as_dict (rapids, feeds, G93 feeds, arcs, dwells,
+    events; negative zero, tiny and huge numbers, long fractions)."""
+    from postproc.cli.main import main
+
+    prog = tmp_path / "p.ngc"
+    prog.write_text(
+        "G21 G0 X-0 Y-0.000000000000001 Z[10 ** 30]\nG1 X1.1 Y2.2 Z0.3 A1 B-2 C3 F123.456\n"
+        "G1 X[1/3] Y[2/7] Z[0 - 10 ** 20]\nG93 G1 X2 Y0 F30\nG94 G2 X4 Y0 I1 J0 F100\nG4 P0.5\n"
+        "M3 S1000\nG0 X0 Y0 Z5\nM2\n"
+    )
+    assert main(["parse", str(prog)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    moves = list(parse_file(prog))
+    dumps = json.JSONEncoder(separators=(",", ":")).encode
+    assert out == [dumps(m.as_dict()) for m in moves]
+    assert {m.kind for m in moves} >= {"rapid", "feed", "arc", "dwell", "event"}
+
+
 _SPELLINGS = st.one_of(
     st.from_regex(r"[-+]?[0-9]{1,4}(\.[0-9]{0,5})?", fullmatch=True),
     st.from_regex(r"[-+]?\.[0-9]{1,5}", fullmatch=True),

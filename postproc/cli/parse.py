@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..canon import Feed, Move, Rapid
 from .options import add_gcode_arguments, gcode_options_of
 
 
@@ -48,5 +49,36 @@ def _parse(args: argparse.Namespace) -> int:
     write = sys.stdout.write
     dumps = json.JSONEncoder(separators=(",", ":")).encode
     for move in moves:
-        write(dumps(move.as_dict()) + "\n")
+        write(_plain(move) or dumps(move.as_dict()) + "\n")
     return 0
+
+
+def _plain(move: Move) -> str | None:
+    """The JSON line of a straight move, written directly (nine in ten of a program's
+    moves; json.dumps of its ``as_dict`` gives the same text, a test holds it to that,
+    and writes every other move, and any with a number JSON spells otherwise)."""
+    kind = type(move)
+    if kind is Feed:
+        if move.time is not None:
+            return None
+        feed = move.feed
+    elif kind is Rapid:
+        feed = None
+    else:
+        return None
+    try:
+        x, y, z, a, b, c = (_number(v) for v in move.end)
+        f = "null" if feed is None else _number(feed)
+    except (TypeError, ValueError):  # not a float (an int), NaN or infinite
+        return None
+    return (
+        f'{{"line":{move.line},"kind":"{kind.kind}","end":[{x},{y},{z},{a},{b},{c}],"feed":{f}}}\n'
+    )
+
+
+def _number(v: float) -> str:
+    """A finite float as JSON writes it (its repr); raises for anything else."""
+    text = float.__repr__(v)
+    if v - v:
+        raise ValueError(text)
+    return text
