@@ -207,12 +207,8 @@ def straight(st: Setup, block: Block, motion: int, target: list[float]) -> None:
     """A G0/G1 to programmed point ``target`` with compensation on."""
     c = st.cutter
     c.arc_not_allowed = False
-    if c.radius <= 0.0:  # LinuxCNC: a zero radius compensates nothing
-        side, c.side = c.side, None
-        try:
-            moves.straight(st, block, motion, target)
-        finally:
-            c.side = side
+    if c.radius <= 0.0:  # LinuxCNC: a zero radius compensates nothing (no entry move
+        moves.straight(st, block, motion, target)  # is made: the programmed point is st.p)
         c.prog = list(st.p)
         return
     feed, time = (None, None) if motion == 0 else moves.rate(st, block, "g1")
@@ -377,12 +373,8 @@ def _arc_to_line(st: Setup, block, prev: Held, px, py, opx, opy) -> tuple[float,
 def arc(st: Setup, block: Block, motion: int, turns: int) -> None:
     """A G2/G3 with compensation on (XY plane)."""
     c = st.cutter
-    if c.radius <= 0.0:
-        side, c.side = c.side, None
-        try:
-            moves.arc(st, block, motion, turns)
-        finally:
-            c.side = side
+    if c.radius <= 0.0:  # as for a straight move
+        moves.arc(st, block, motion, turns)
         c.prog = list(st.p)
         return
     feed, time = moves.rate(st, block, "arc")

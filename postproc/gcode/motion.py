@@ -9,7 +9,7 @@ from ..canon import Feed
 from . import compensation, curves, cycles
 from .block import AXIS_LETTERS, Block, first_axis, has_axes
 from .budget import MAX_BLOCK_MOVES, MOVE_COST, block_moves_error
-from .codes import AXIS_GROUP0, MOTION_ARC, PLANE_AXES, PLANE_NAME, PROBES, SPLINES, g_name
+from .codes import AXIS_GROUP0, CYCLES, MOTION_ARC, PLANE_AXES, PLANE_NAME, SPLINES, g_name
 from .errors import GCodeWarning
 from .expressions import INT_RANGE
 from .moves import arc as plain_arc
@@ -34,6 +34,14 @@ def run(st: Setup, block: Block, motion: int | None, g53: bool) -> None:
         st.motion = None
         st.cycle.clear()
         return
+    if motion in CYCLES:
+        if st.cutter.side is not None:
+            raise st.error(block, "Cannot use canned cycles with cutter compensation on", "G")
+        cycles.run(st, block, motion)  # (it reads whether the series goes on first)
+        st.motion = motion
+        return
+    st.motion = motion  # any other motion ends a series of canned cycles
+    st.cycle.clear()
     if g53:
         if st.cutter.side is not None:
             raise st.error(block, "Cannot use G53 with cutter radius compensation", "G")
@@ -42,34 +50,15 @@ def run(st: Setup, block: Block, motion: int | None, g53: bool) -> None:
             if letter in block.words:
                 v = block.words[letter] * (st.scale if i < 3 else 1.0)
                 target[i] = v - (st.tlo[i] if i < 3 else 0.0)
-        st.motion = motion
-        st.cycle.clear()
         straight(st, block, motion, st.from_machine(target))
-        return
-    if motion in (0, 10):
-        st.motion = motion
-        st.cycle.clear()
+    elif motion in (0, 10):
         straight(st, block, motion, target_of(st, block))
-        return
-    if motion in MOTION_ARC:
-        st.motion = motion
-        st.cycle.clear()
+    elif motion in MOTION_ARC:
         arc(st, block, motion)
-        return
-    if motion in SPLINES:
-        st.motion = motion
-        st.cycle.clear()
+    elif motion in SPLINES:
         curves.motion(st, block, motion)
-        return
-    if motion in PROBES:
-        st.motion = motion
-        st.cycle.clear()
+    else:
         _probe(st, block, motion)
-        return
-    if st.cutter.side is not None:
-        raise st.error(block, "Cannot use canned cycles with cutter compensation on", "G")
-    cycles.run(st, block, motion)
-    st.motion = motion
 
 
 def _probe(st: Setup, block: Block, motion: int) -> None:
