@@ -140,6 +140,54 @@ def test_the_layering_check_sees_each_kind_of_slip(tmp_path):
     ]
 
 
+def _circles(folder: Path, root: Path) -> list[list[str]]:
+    """The import circles among the modules of ``folder`` (imports for type checking
+    count: a circle of names is one of modules), each as its modules in order."""
+    mods = {_module_name(p, root): p for p in folder.glob("*.py") if p.name != "__init__.py"}
+    graph = {m: {t for _, t in _imports(p, root) if t in mods and t != m} for m, p in mods.items()}
+    found, state = [], {}
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = "open"
+        for t in sorted(graph[m]):
+            if state.get(t) == "open":
+                found.append([*path[path.index(t) :], t])
+            elif t not in state:
+                visit(t, [*path, t])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    return found
+
+
+def test_the_interpreter_is_built_around_its_state_without_circles():
+    """gcode/: no import circle (the helpers take the state, never the driver), no module
+    over 700 lines, no class over 400."""
+    folder = PACKAGE / "gcode"
+    assert _circles(folder, ROOT) == []
+    for path in folder.glob("*.py"):
+        text = path.read_text()
+        assert len(text.splitlines()) <= 700, path.name
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ClassDef):
+                assert node.end_lineno - node.lineno + 1 <= 400, (path.name, node.name)
+
+
+def test_the_circle_check_finds_a_circle_through_a_type_only_import(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from . import b\n")
+    (pkg / "b.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .c import X\n"
+    )
+    (pkg / "c.py").write_text("from .a import Y\n")
+    (pkg / "d.py").write_text("from . import a\n")
+    assert _circles(pkg, tmp_path) == [["pkg.a", "pkg.b", "pkg.c", "pkg.a"]]
+
+
 def test_each_stage_folder_says_what_it_takes_and_gives():
     for folder in sorted(p for p in PACKAGE.iterdir() if (p / "__init__.py").exists()):
         doc = ast.get_docstring(ast.parse((folder / "__init__.py").read_text()))
