@@ -42,13 +42,13 @@ costs about what reading this many lines in Python does)."""
 COMPILED_BYTES = 2 << 20
 """A program this long (bytes) is read by the compiled reader from its first line."""
 
-_NOTHING = (0, -1, (math.nan,) * len(WORDS))
+_NO_VALUES = [math.nan] * len(WORDS)
+"""The values of a line that is not plain (never read: shared)."""
 _LETTERS = b"[" + WORDS.encode() + b"]"
 _CODE = re.compile(
     rb"(?:N[0-9]+(?:\.[0-9]+)?)?(?:G0*([0-3])(?![0-9.]))?((?:" + _LETTERS + rb"[-+]?[0-9.]*)*)"
 )
-_WORD = re.compile(b"(" + _LETTERS + rb")([-+]?)([0-9.]*)")
-_OTHER = re.compile(rb"[^0-9A-Z.+\-\r\n]")
+_WORD = re.compile(b"(" + _LETTERS + rb")([-+]?[0-9.]*)")
 _SPECIAL = tuple(w.encode() for w in SPECIAL)
 _SLOT = {ord(w): k for k, w in enumerate(WORDS)}
 _read = 0  # lines this process has read in Python
@@ -104,38 +104,46 @@ def lex_python(lines: list[bytes]) -> Lexed:
     """:func:`lex` in Python (what it does for a run's first lines)."""
     plain, g, vals = [], [], []
     for line in lines:
-        p, gw, v = _line(line)
-        plain.append(p)
-        g.append(gw)
-        vals.append(list(v))
+        got = _line(line)
+        if got is None:
+            plain.append(0)
+            g.append(-1)
+            vals.append(_NO_VALUES)
+        else:
+            plain.append(1)
+            g.append(got[0])
+            vals.append(got[1])
     return plain, g, vals
 
 
-def _line(raw: bytes) -> tuple[int, int, tuple[float, ...]]:
-    """One line read as the module's rule says, in Python."""
+def _line(raw: bytes) -> tuple[int, list[float]] | None:
+    """A plain line's G digit (−1: none) and values, read as the module's rule says, in
+    Python; None for a line that is not plain."""
     if len(raw) > MAX_LINE or not raw.isascii():
-        return _NOTHING
-    code = _uncommented(raw)
-    if code is None:
-        return _NOTHING
+        return None
+    if b"(" in raw or b")" in raw or b";" in raw:
+        code = _uncommented(raw)
+        if code is None:
+            return None
+    else:
+        code = raw
     code = code.upper().translate(None, b" \t").rstrip(b"\r\n")
-    if not code or _OTHER.search(code):
-        return _NOTHING
-    m = _CODE.fullmatch(code)
+    m = _CODE.fullmatch(code)  # (only the rule's letters, digits and signs can match)
     if m is None:
-        return _NOTHING
+        return None
     g, rest = m.groups()
-    if g is None and not rest:  # a line number alone
-        return _NOTHING
+    if g is None and not rest:  # a line number alone (or nothing)
+        return None
     values = [math.nan] * 9
     seen = 0
-    for letter, sign, digits in _WORD.findall(rest):
+    for letter, number in _WORD.findall(rest):
         slot = _SLOT[letter[0]]
-        if seen & (1 << slot) or not _exact(digits) or (slot == 8 and sign == b"-"):
-            return _NOTHING
+        digits = number.lstrip(b"+-")  # (at most one sign)
+        if seen & (1 << slot) or not _exact(digits) or (slot == 8 and number[:1] == b"-"):
+            return None
         seen |= 1 << slot
-        values[slot] = float(sign + digits)
-    return 1, -1 if g is None else int(g), tuple(values)
+        values[slot] = float(number)
+    return -1 if g is None else int(g), values
 
 
 def _uncommented(raw: bytes) -> bytes | None:
