@@ -63,22 +63,18 @@ def _plain(move: Move) -> str | None:
             return None
         feed = move.feed
     elif kind is Rapid:
-        feed = None
+        feed = 0.0
     else:
         return None
+    x, y, z, a, b, c = move.end
+    r = float.__repr__  # (JSON's spelling of a finite float; refuses an int or None)
     try:
-        x, y, z, a, b, c = (_number(v) for v in move.end)
-        f = "null" if feed is None else _number(feed)
-    except (TypeError, ValueError):  # not a float (an int), NaN or infinite
+        if x - x or y - y or z - z or a - a or b - b or c - c or feed - feed:
+            return None  # NaN or infinite: JSON's own spelling
+        f = "null" if kind is Rapid else r(feed)
+        return (
+            f'{{"line":{move.line},"kind":"{kind.kind}","end":[{r(x)},{r(y)},{r(z)},'
+            f'{r(a)},{r(b)},{r(c)}],"feed":{f}}}\n'
+        )
+    except TypeError:
         return None
-    return (
-        f'{{"line":{move.line},"kind":"{kind.kind}","end":[{x},{y},{z},{a},{b},{c}],"feed":{f}}}\n'
-    )
-
-
-def _number(v: float) -> str:
-    """A finite float as JSON writes it (its repr); raises for anything else."""
-    text = float.__repr__(v)
-    if v - v:
-        raise ValueError(text)
-    return text
