@@ -222,7 +222,7 @@ def fast_lane(st: Setup, g: int, v: list[float], line: int) -> Move | None:
         return None
     feed = st.feed if f != f else f
     t = list(st.p)
-    if st.absolute:  # unrolled: a loop over the six made parse_file 16 % slower
+    if st.absolute:  # unrolled: a loop over the six made parse_file slower
         if x == x:
             t[0] = x
         if y == y:
