@@ -24,7 +24,6 @@ from ..canon import EXACT_PATH, Dwell, Event, Feed, Move, Rapid
 from .block import Block
 from .budget import MAX_BLOCK_MOVES, block_moves_error
 from .codes import PECK_CLEARANCE, PLANE_AXES, g_name
-from .errors import GCodeWarning
 from .setup import Setup
 
 _PLANE = {170: "xy", 180: "xz", 190: "yz"}
@@ -193,14 +192,11 @@ def run(st: Setup, block: Block, motion: int) -> None:
     st.p = p
     cyc.update(r=r_word, cc=cc_word, p=dwell, q=q)
     if motion in (840, 740):
-        st.warn(
-            GCodeWarning(
-                f"{g_name(motion)} tapping feeds at F = {st.feed:g} (program units/min): the "
-                "spindle must follow it at pitch × S and reverse at the bottom; this post "
-                "does not synchronise them",
-                st.src.name,
-                block.line,
-            )
+        st.warning(
+            block,
+            f"{g_name(motion)} tapping feeds at F = {st.feed:g} (program units/min): the "
+            "spindle must follow it at pitch × S and reverse at the bottom; this post "
+            "does not synchronise them",
         )
 
 

@@ -12,7 +12,7 @@ from ..canon import EXACT_PATH, Dwell, Event, PathControl
 from . import checks, compensation, curves, motion, offsets
 from .block import Block
 from .codes import M_GROUP
-from .errors import GCodeError, GCodeWarning
+from .errors import GCodeError
 from .expressions import DIGITS
 from .parameters import DEBUG_FLAG
 from .setup import COORDINATE_SYSTEMS, Setup
@@ -150,17 +150,13 @@ def _comment(st: Setup, block: Block) -> None:
         if st.params.values[DEBUG_FLAG] > 0.0:
             st.emit(Event(line, st.machine(), "debug", _expand(st, head[6:], block)))
     elif lower.startswith("print,"):
-        st.warn(GCodeWarning(f"PRINT: {_expand(st, head[6:], block)}", st.src.name, block.line))
+        st.warning(block, f"PRINT: {_expand(st, head[6:], block)}")
     elif lower.startswith("log,"):
-        st.warn(GCodeWarning(f"LOG: {_expand(st, head[4:], block)}", st.src.name, block.line))
+        st.warning(block, f"LOG: {_expand(st, head[4:], block)}")
     elif lower.startswith(("logopen,", "logappend,", "logclose", "probeopen", "probeclose")):
-        st.warn(
-            GCodeWarning(
-                f"({head.split(',')[0].upper()}) does not write files here: LOG lines become "
-                "warnings",
-                st.src.name,
-                block.line,
-            )
+        st.warning(
+            block,
+            f"({head.split(',')[0].upper()}) does not write files here: LOG lines become warnings",
         )
     elif lower.startswith("abort,"):
         raise GCodeError(_expand(st, head[6:], block), st.src.name, block.line)
@@ -224,13 +220,10 @@ def _spindle_mode(st: Setup, block: Block, code: int) -> None:
     the spindle's business; the speeds pass through as events."""
     css = code == 960
     if css and not st.css:
-        st.warn(
-            GCodeWarning(
-                "G96 constant surface speed passes through as an event: the spindle drive "
-                "must vary its speed; the motion here does not depend on it",
-                st.src.name,
-                block.line,
-            )
+        st.warning(
+            block,
+            "G96 constant surface speed passes through as an event: the spindle drive "
+            "must vary its speed; the motion here does not depend on it",
         )
     st.css = css
     st.emit(Event(st.move_line, st.machine(), "spindle_mode", "css" if css else "rpm"))
@@ -258,26 +251,20 @@ def _m_codes(st: Setup, block: Block, mmodes: dict[int, int]) -> None:
     if io is not None:
         if io == 66:
             st.params.values[5399] = -1.0 if block.words.get("q", 0) > 0 else 0.0
-            st.warn(
-                GCodeWarning(
-                    "M66 reads no input here: #5399 is set as if it timed out"
-                    if block.words.get("q", 0) > 0
-                    else "M66 reads no input here: #5399 is 0",
-                    st.src.name,
-                    block.line,
-                )
+            st.warning(
+                block,
+                "M66 reads no input here: #5399 is set as if it timed out"
+                if block.words.get("q", 0) > 0
+                else "M66 reads no input here: #5399 is 0",
             )
         emit(Event(line, here(), "io", f"M{io}"))
     change = mmodes.get(6)
     if change == 6:
         if st.selected is None:  # LinuxCNC changes to tool 0 (the empty spindle)
             st.selected = 0
-            st.warn(
-                GCodeWarning(
-                    "M6 with no tool prepared (no T word before it): changing to tool 0",
-                    st.src.name,
-                    block.line,
-                )
+            st.warning(
+                block,
+                "M6 with no tool prepared (no T word before it): changing to tool 0",
             )
         if st.cutter.side is not None:
             raise st.error(block, "Cannot change tools with cutter radius compensation on", "M")
@@ -306,12 +293,9 @@ def _m_codes(st: Setup, block: Block, mmodes: dict[int, int]) -> None:
     elif spindle in (70, 73):
         st.flow.frames[-1].context = (saved_modes(st), spindle == 73 and st.flow.call_level > 0)
         if spindle == 73 and st.flow.call_level == 0:
-            st.warn(
-                GCodeWarning(
-                    "M73 at top level: nothing to return to; storing context anyway",
-                    st.src.name,
-                    block.line,
-                )
+            st.warning(
+                block,
+                "M73 at top level: nothing to return to; storing context anyway",
             )
     elif spindle == 71:
         st.flow.frames[-1].context = None
@@ -335,13 +319,10 @@ def _m_codes(st: Setup, block: Block, mmodes: dict[int, int]) -> None:
     for nth, m in enumerate(block.mcodes, 1):
         if m in M_GROUP or m == 98:
             continue
-        st.warn(
-            GCodeWarning(
-                f"unknown M-code M{m} passed through as an event",
-                st.src.name,
-                block.line,
-                st.error(block, "", "M", nth).column,
-            )
+        st.warning(
+            block,
+            f"unknown M-code M{m} passed through as an event",
+            block.column("M", nth),
         )
         emit(Event(line, here(), "mcode", m))
 

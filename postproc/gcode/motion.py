@@ -10,7 +10,6 @@ from . import compensation, curves, cycles
 from .block import AXIS_LETTERS, Block, first_axis, has_axes
 from .budget import MAX_BLOCK_MOVES, MOVE_COST, block_moves_error
 from .codes import AXIS_GROUP0, CYCLES, MOTION_ARC, PLANE_AXES, PLANE_NAME, SPLINES, g_name
-from .errors import GCodeWarning
 from .expressions import INT_RANGE
 from .moves import arc as plain_arc
 from .moves import straight as plain_straight
@@ -80,13 +79,10 @@ def _probe(st: Setup, block: Block, motion: int) -> None:
     for i in range(6):
         values[5061 + i] = target[i]
     values[5070] = 0.0
-    st.warn(
-        GCodeWarning(
-            f"{g_name(motion)} probing runs offline: the move goes to its end and "
-            "#5061-#5070 hold that end; nothing here reads a probe",
-            st.src.name,
-            block.line,
-        )
+    st.warning(
+        block,
+        f"{g_name(motion)} probing runs offline: the move goes to its end and "
+        "#5061-#5070 hold that end; nothing here reads a probe",
     )
 
 

@@ -351,19 +351,11 @@ class Setup:
         else:
             self.out.append(move)
 
-    def event(self, name: str, value: object) -> None:
-        """An event of the line being run, at the current point."""
-        self.emit(Event(self.move_line, self.machine(), name, value))
-
     def error(
         self, block: Block, message: str, letter: str | None = None, nth: int = 1
     ) -> GCodeError:
         """A GCodeError at ``block``'s line, at the column of word ``letter`` if given."""
         return GCodeError(message, self.src.name, block.line, block.column(letter, nth))
-
-    def g_error(self, block: Block, code: int, message: str) -> GCodeError:
-        """A GCodeError at G code ``code`` of ``block``."""
-        return self.error(block, message, "G", block.gcodes.index(code) + 1)
 
     def warning(self, block: Block, message: str, column: int | None = None) -> None:
         """A warning at ``block``'s line."""
